@@ -1,0 +1,125 @@
+"""Inner loop: attitude laws producing total thrust and body torque (seed steps 13–16).
+
+* :class:`EulerAttitudePd` is the seed's eq. (29): PD on Euler-angle errors with body-rate damping,
+  the yaw error wrapped to (−π, π]; the commanded angular acceleration becomes torque through
+  eq. (30), optionally with the gyroscopic term ``ω × Iω`` added back as feed-forward (step 15).
+  Total thrust is eq. (28), optionally tilt-compensated (step 13).
+* :class:`GeometricAttitude` is the SO(3) law of Lee, Leok and McClamroch (2010), the seed's
+  reference 3, for large tilt: ``e_R = ½ (R_dᵀR − RᵀR_d)^∨``, ``e_Ω = Ω − RᵀR_d Ω_d``,
+  ``τ = I(−k_R e_R − k_Ω e_Ω) + Ω × IΩ`` and thrust ``f = m (ẍ_c + g ẑ)·R ẑ``.
+
+Both return a :class:`~autopilot.messages.WrenchSetpoint` for the same mixer.
+"""
+
+from __future__ import annotations
+
+import math
+
+from autopilot.airframe import Vehicle
+from autopilot.control.gains import AttitudeGains
+from autopilot.messages import AttitudeSetpoint, VehicleState, WrenchSetpoint
+from autopilot.rotation import quat_to_euler, quat_to_matrix, wrap_pi
+
+_COS_TILT_COMP_FLOOR = math.cos(math.radians(70.0))  # bound the tilt-compensation gain at 1/cos 70° ≈ 2.9
+
+
+class EulerAttitudePd:
+    """Seed eq. (29)–(31): Euler-angle PD to angular acceleration, then torque and thrust."""
+
+    __slots__ = ("_gains", "_inertia", "_mass_kg")
+
+    def __init__(self, vehicle: Vehicle, gains: AttitudeGains) -> None:
+        self._inertia = vehicle.inertia_kg_m2
+        self._mass_kg = vehicle.mass_kg
+        self._gains = gains
+
+    def set_gains(self, gains: AttitudeGains) -> None:
+        """Use new gains from the next update on."""
+        self._gains = gains
+
+    def update(self, sp: AttitudeSetpoint, state: VehicleState) -> WrenchSetpoint:
+        """One step of eq. (29) and (30).
+
+        Args:
+            sp: desired attitude, specific thrust [m/s², ENU] and body-rate feed-forward [rad/s, FLU].
+            state: current attitude and body rates.
+
+        Returns:
+            Thrust ΣF [N] along +z_b and torque (τx, τy, τz) [N·m, FLU].
+        """
+        g = self._gains
+        roll, pitch, yaw = quat_to_euler(state.q_enu_flu)
+        roll_d, pitch_d, yaw_d = quat_to_euler(sp.q_enu_flu_d)
+        p, q, r = state.rate_flu_rad_s
+        pd, qd, rd = sp.rate_flu_rad_s_d
+        kpx, kpy, kpz = g.kp
+        kdx, kdy, kdz = g.kd
+        # eq. (29); the yaw error is wrapped so a setpoint across ±π turns the short way (step 14)
+        dp = kpx * (roll_d - roll) + kdx * (pd - p)
+        dq = kpy * (pitch_d - pitch) + kdy * (qd - q)
+        dr = kpz * wrap_pi(yaw_d - yaw) + kdz * (rd - r)
+        ixx, iyy, izz = self._inertia
+        # eq. (30) τ = I ω̇_c, plus ω × Iω (eq. 17–19 solved for τ) when feed-forward is on
+        tx, ty, tz = ixx * dp, iyy * dq, izz * dr
+        if g.gyro_feedforward:
+            tx += (izz - iyy) * q * r
+            ty += (ixx - izz) * p * r
+            tz += (iyy - ixx) * p * q
+        spec_z = sp.thrust_acc_enu_m_s2[2]
+        thrust = self._mass_kg * spec_z  # eq. (28)
+        if g.tilt_compensation:
+            thrust /= max(_COS_TILT_COMP_FLOOR, math.cos(roll) * math.cos(pitch))
+        return WrenchSetpoint(state.timestamp_us, max(0.0, thrust), (tx, ty, tz))
+
+
+class GeometricAttitude:
+    """SO(3) attitude law of Lee et al. (2010), sharing the seed's mixer."""
+
+    __slots__ = ("_gains", "_inertia", "_mass_kg")
+
+    def __init__(self, vehicle: Vehicle, gains: AttitudeGains) -> None:
+        self._inertia = vehicle.inertia_kg_m2
+        self._mass_kg = vehicle.mass_kg
+        self._gains = gains
+
+    def set_gains(self, gains: AttitudeGains) -> None:
+        """Use new gains from the next update on."""
+        self._gains = gains
+
+    def update(self, sp: AttitudeSetpoint, state: VehicleState) -> WrenchSetpoint:
+        """Torque from the rotation error on SO(3) and thrust projected on the current body z axis.
+
+        Args:
+            sp: desired attitude R_d, specific thrust [m/s², ENU] and Ω_d [rad/s, desired body frame].
+            state: current attitude R and body rates Ω [rad/s, FLU].
+        """
+        R = quat_to_matrix(state.q_enu_flu)
+        D = quat_to_matrix(sp.q_enu_flu_d)
+        # E = R_dᵀ R
+        e11 = D[0] * R[0] + D[3] * R[3] + D[6] * R[6]
+        e12 = D[0] * R[1] + D[3] * R[4] + D[6] * R[7]
+        e13 = D[0] * R[2] + D[3] * R[5] + D[6] * R[8]
+        e21 = D[1] * R[0] + D[4] * R[3] + D[7] * R[6]
+        e22 = D[1] * R[1] + D[4] * R[4] + D[7] * R[7]
+        e23 = D[1] * R[2] + D[4] * R[5] + D[7] * R[8]
+        e31 = D[2] * R[0] + D[5] * R[3] + D[8] * R[6]
+        e32 = D[2] * R[1] + D[5] * R[4] + D[8] * R[7]
+        e33 = D[2] * R[2] + D[5] * R[5] + D[8] * R[8]
+        # e_R = ½ (E − Eᵀ)^∨
+        erx, ery, erz = 0.5 * (e32 - e23), 0.5 * (e13 - e31), 0.5 * (e21 - e12)
+        # e_Ω = Ω − Eᵀ Ω_d
+        wdx, wdy, wdz = sp.rate_flu_rad_s_d
+        p, q, r = state.rate_flu_rad_s
+        ewx = p - (e11 * wdx + e21 * wdy + e31 * wdz)
+        ewy = q - (e12 * wdx + e22 * wdy + e32 * wdz)
+        ewz = r - (e13 * wdx + e23 * wdy + e33 * wdz)
+        g = self._gains
+        krx, kry, krz = g.geo_kr
+        kwx, kwy, kwz = g.geo_kw
+        ixx, iyy, izz = self._inertia
+        tx = ixx * (-krx * erx - kwx * ewx) + (izz - iyy) * q * r
+        ty = iyy * (-kry * ery - kwy * ewy) + (ixx - izz) * p * r
+        tz = izz * (-krz * erz - kwz * ewz) + (iyy - ixx) * p * q
+        tax, tay, taz = sp.thrust_acc_enu_m_s2
+        thrust = self._mass_kg * (tax * R[2] + tay * R[5] + taz * R[8])
+        return WrenchSetpoint(state.timestamp_us, max(0.0, thrust), (tx, ty, tz))

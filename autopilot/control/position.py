@@ -1,0 +1,138 @@
+"""Outer loop: position PID with velocity and acceleration feed-forward (seed step 11, eq. 20–22).
+
+    ẍ_c = ẍ_d + K_d (ẋ_d − ẋ) + K_p (x_d − x) + K_i ∫(x_d − x) dt            (eq. 21)
+
+Two practical additions, both inactive for small errors so the law *is* eq. 21 near the setpoint:
+
+* **Speed limit on the position term.** Writing ``K_p e + K_d(ẋ_d − ẋ) = K_d (K_d⁻¹K_p e + ẋ_d − ẋ)``
+  shows the position term acts as a velocity request ``K_d⁻¹K_p e``. It is limited to the ``MPC_*_VEL_MAX``
+  speeds, so a 50 m error asks for cruise speed rather than for a flip (PX4's P-position → velocity
+  cascade has the same effect).
+* **Acceleration limits with anti-windup.** The vertical command is limited to
+  ``[−MPC_ACC_DOWN_MAX, MPC_ACC_UP_MAX]`` (keeping the specific thrust ``z̈_c + g`` positive for eq. 27),
+  and the horizontal command to what the tilt clamp can deliver, ``(z̈_c + g) tan(tilt_max)``. An
+  axis whose output is limited does not integrate an error that would push it further into the
+  limit (conditional integration), and each integral contribution is bounded.
+* **Integration band.** An axis integrates only while its error is within ``PC_I_BAND``: the
+  integrator exists to remove the small steady offset of an unknown mass or kf (seed step 11), and
+  integrating the large error of a step transient is what makes a PID overshoot.
+"""
+
+from __future__ import annotations
+
+import math
+
+from autopilot.airframe import STANDARD_GRAVITY_M_S2
+from autopilot.control.gains import PositionGains
+from autopilot.messages import AccelerationSetpoint, TrajectorySetpoint, VehicleState
+from autopilot.rotation import Vec3, wrap_pi
+
+_G = STANDARD_GRAVITY_M_S2
+
+
+class PositionPid:
+    """The seed's position PID (eq. 22) with per-axis gains and a z integrator.
+
+    Holds only the integrator state; gains are replaced with :meth:`set_gains`.
+    """
+
+    __slots__ = ("_gains", "_int_x", "_int_y", "_int_z")
+
+    def __init__(self, gains: PositionGains) -> None:
+        self._gains = gains
+        self._int_x = 0.0
+        self._int_y = 0.0
+        self._int_z = 0.0
+
+    def set_gains(self, gains: PositionGains) -> None:
+        """Use new gains from the next update on (integrator kept, re-bounded)."""
+        self._gains = gains
+        self._clamp_integrators()
+
+    def reset(self) -> None:
+        """Zero the integrators (on arming, on a mode change that jumps the setpoint)."""
+        self._int_x = self._int_y = self._int_z = 0.0
+
+    @property
+    def integrator_enu_m_s2(self) -> Vec3:
+        """Current integral contribution ``K_i ∫e dt`` [m/s², ENU]."""
+        return (self._int_x, self._int_y, self._int_z)
+
+    def _clamp_integrators(self) -> None:
+        g = self._gains
+        lim_xy, lim_z = g.int_lim_xy_m_s2, g.int_lim_z_m_s2
+        self._int_x = min(lim_xy, max(-lim_xy, self._int_x))
+        self._int_y = min(lim_xy, max(-lim_xy, self._int_y))
+        self._int_z = min(lim_z, max(-lim_z, self._int_z))
+
+    def update(self, sp: TrajectorySetpoint, state: VehicleState, dt_s: float) -> AccelerationSetpoint:
+        """One step of eq. (22).
+
+        Args:
+            sp: trajectory setpoint (finite; the cascade validates it).
+            state: current position and velocity estimate.
+            dt_s: time since the previous update [s], used by the integrator.
+
+        Returns:
+            The limited commanded acceleration ẍ_c [m/s², ENU] with the setpoint's heading.
+        """
+        g = self._gains
+        kpx, kpy, kpz = g.kp
+        kdx, kdy, kdz = g.kd
+        x, y, z = state.pos_enu_m
+        vx, vy, vz = state.vel_enu_m_s
+        vdx, vdy, vdz = sp.vel_enu_m_s if sp.vel_enu_m_s is not None else (0.0, 0.0, 0.0)
+        adx, ady, adz = sp.acc_enu_m_s2 if sp.acc_enu_m_s2 is not None else (0.0, 0.0, 0.0)
+
+        if sp.pos_enu_m is not None:
+            ex, ey, ez = sp.pos_enu_m[0] - x, sp.pos_enu_m[1] - y, sp.pos_enu_m[2] - z
+            px, py, pz = kpx * ex, kpy * ey, kpz * ez
+            # Velocity requested by the position term, K_d⁻¹ K_p e, limited to the speed limits.
+            if kdx > 0.0 and kdy > 0.0:
+                wx, wy = px / kdx, py / kdy
+                speed = math.hypot(wx, wy)
+                if speed > g.vel_max_xy_m_s:
+                    scale = g.vel_max_xy_m_s / speed
+                    px, py = kdx * wx * scale, kdy * wy * scale
+            if kdz > 0.0:
+                wz = min(g.vel_max_up_m_s, max(-g.vel_max_down_m_s, pz / kdz))
+                pz = kdz * wz
+        else:
+            ex = ey = ez = px = py = pz = 0.0
+
+        # eq. (22) with the previous integral contribution
+        ax = adx + kdx * (vdx - vx) + px + self._int_x
+        ay = ady + kdy * (vdy - vy) + py + self._int_y
+        az_unsat = adz + kdz * (vdz - vz) + pz + self._int_z
+
+        az = min(g.acc_up_max_m_s2, max(-g.acc_down_max_m_s2, az_unsat))
+        saturated_z = az != az_unsat
+        # Horizontal acceleration the tilt clamp can buy at this specific thrust (seed eq. 27 inverted).
+        a_xy_max = (az + _G) * math.tan(g.tilt_max_rad)
+        a_xy = math.hypot(ax, ay)
+        saturated_xy = a_xy > a_xy_max
+        ax_unsat, ay_unsat = ax, ay
+        if saturated_xy:
+            scale = a_xy_max / a_xy
+            ax, ay = ax * scale, ay * scale
+
+        if sp.pos_enu_m is not None and dt_s > 0.0:
+            kix, kiy, kiz = g.ki
+            band = g.int_band_m
+            # Conditional integration: a limited axis keeps integrating only errors that pull it out.
+            if abs(ex) <= band and not (saturated_xy and ex * ax_unsat > 0.0):
+                self._int_x += kix * ex * dt_s
+            if abs(ey) <= band and not (saturated_xy and ey * ay_unsat > 0.0):
+                self._int_y += kiy * ey * dt_s
+            if abs(ez) <= band and not (saturated_z and ez * az_unsat > 0.0):
+                self._int_z += kiz * ez * dt_s
+            self._clamp_integrators()
+
+        return AccelerationSetpoint(
+            timestamp_us=state.timestamp_us,
+            acc_enu_m_s2=(ax, ay, az),
+            yaw_rad=wrap_pi(sp.yaw_rad),
+            yaw_rate_rad_s=sp.yaw_rate_rad_s,
+            saturated_xy=saturated_xy,
+            saturated_z=saturated_z,
+        )

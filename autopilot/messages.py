@@ -1,0 +1,134 @@
+"""Typed messages between cascade stages (frozen, slotted, each stamped with ``timestamp_us``).
+
+These are the only types that cross between the stages of the cascade, the estimator and the
+I/O shells (the role uORB topics play in PX4). Vectors are tuples of floats in the frame their name
+says: ``_enu`` world (x East, y North, z Up), ``_flu`` body (x forward, y left, z up); quaternions
+are Hamilton ``(w, x, y, z)`` body→world (see :mod:`autopilot.rotation`).
+
+``timestamp_us`` is the time of the sample the message was derived from, in µs of the injected
+clock (simulated time in lockstep), never wall-clock epoch.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from autopilot.rotation import QUAT_IDENTITY, Quat, Vec3
+
+ZERO3: Vec3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleState:
+    """Estimated (or true) rigid-body state.
+
+    Attributes:
+        timestamp_us: sample time [µs].
+        pos_enu_m: centre-of-mass position relative to the local origin [m, ENU].
+        vel_enu_m_s: velocity [m/s, ENU].
+        q_enu_flu: attitude, body FLU → world ENU.
+        rate_flu_rad_s: body angular velocity ``(p, q, r)`` [rad/s, FLU].
+    """
+
+    timestamp_us: int
+    pos_enu_m: Vec3 = ZERO3
+    vel_enu_m_s: Vec3 = ZERO3
+    q_enu_flu: Quat = QUAT_IDENTITY
+    rate_flu_rad_s: Vec3 = ZERO3
+
+
+@dataclass(frozen=True, slots=True)
+class TrajectorySetpoint:
+    """Input of the position loop (seed eq. 21).
+
+    ``None`` means "not commanded" (principle: no NaN sentinels inside the project). With
+    ``pos_enu_m`` None the position and integral terms are off and the law tracks velocity only.
+
+    Attributes:
+        timestamp_us: time the setpoint was issued [µs].
+        pos_enu_m: desired position x_d [m, ENU] or None.
+        vel_enu_m_s: desired velocity ẋ_d (feed-forward) [m/s, ENU] or None for zero.
+        acc_enu_m_s2: desired acceleration ẍ_d (feed-forward) [m/s², ENU] or None for zero.
+        yaw_rad: desired yaw ψ_d [rad], ENU convention (0 = nose east, +π/2 = nose north).
+        yaw_rate_rad_s: desired yaw rate feed-forward [rad/s].
+    """
+
+    timestamp_us: int
+    pos_enu_m: Vec3 | None = None
+    vel_enu_m_s: Vec3 | None = None
+    acc_enu_m_s2: Vec3 | None = None
+    yaw_rad: float = 0.0
+    yaw_rate_rad_s: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class AccelerationSetpoint:
+    """Output of the position loop: commanded acceleration ẍ_c (seed eq. 22) and heading.
+
+    Attributes:
+        timestamp_us: sample time [µs].
+        acc_enu_m_s2: commanded acceleration [m/s², ENU], already limited (tilt, vertical limits).
+        yaw_rad: desired yaw [rad].
+        yaw_rate_rad_s: desired yaw rate [rad/s].
+        saturated_xy: horizontal acceleration was limited this step.
+        saturated_z: vertical acceleration was limited this step.
+    """
+
+    timestamp_us: int
+    acc_enu_m_s2: Vec3
+    yaw_rad: float
+    yaw_rate_rad_s: float = 0.0
+    saturated_xy: bool = False
+    saturated_z: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class AttitudeSetpoint:
+    """Input of the attitude loop: desired attitude and specific thrust.
+
+    Attributes:
+        timestamp_us: sample time [µs].
+        q_enu_flu_d: desired attitude, body → world.
+        thrust_acc_enu_m_s2: desired specific thrust ``ẍ_c + g ẑ`` [m/s², ENU]; its z component is the
+            seed's ``z̈_c + g``.
+        rate_flu_rad_s_d: body-rate feed-forward ``(p_d, q_d, r_d)`` [rad/s, FLU].
+    """
+
+    timestamp_us: int
+    q_enu_flu_d: Quat
+    thrust_acc_enu_m_s2: Vec3
+    rate_flu_rad_s_d: Vec3 = ZERO3
+
+
+@dataclass(frozen=True, slots=True)
+class WrenchSetpoint:
+    """Output of the attitude loop: total thrust along +z_b and body torque.
+
+    Attributes:
+        timestamp_us: sample time [µs].
+        thrust_n: ΣF_i [N].
+        torque_flu_nm: ``(τx, τy, τz)`` [N·m, FLU].
+    """
+
+    timestamp_us: int
+    thrust_n: float
+    torque_flu_nm: Vec3
+
+
+@dataclass(frozen=True, slots=True)
+class RotorCommand:
+    """Output of allocation, in the seed's rotor numbering (1..4 → index 0..3).
+
+    Attributes:
+        timestamp_us: sample time [µs].
+        thrust_n: per-rotor thrust F_i after limits [N].
+        speed_rad_s: per-rotor speed ω_i = √(F_i/kf) (seed eq. 37) [rad/s].
+        achieved: the wrench these thrusts actually produce (differs from the demand when saturated).
+        saturated: some rotor hit 0 or F_max, or a channel was reduced.
+    """
+
+    timestamp_us: int
+    thrust_n: tuple[float, float, float, float]
+    speed_rad_s: tuple[float, float, float, float]
+    achieved: WrenchSetpoint
+    saturated: bool

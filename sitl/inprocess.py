@@ -1,0 +1,182 @@
+"""Closed loop in one process, no sockets: cascade + plant on simulated time.
+
+This is the flight core's own test bench (and, until the two-process SITL exists, the main job).
+The controller sees the plant's ground truth; loop rates follow ``LOOP_ATT_HZ`` and ``LOOP_POS_HZ``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from autopilot.airframe import Frame, Vehicle, load_builtin_vehicle, load_vehicle
+from autopilot.control.cascade import Cascade
+from autopilot.messages import AttitudeSetpoint, TrajectorySetpoint, VehicleState
+from autopilot.params import ParamStore
+from autopilot.rotation import quat_to_euler
+from sitl.dynamics import Plant, PlantState
+
+SetpointSchedule = Callable[[float], TrajectorySetpoint]
+
+
+def state_of(plant_state: PlantState) -> VehicleState:
+    """Ground truth as the controller's state message."""
+    return VehicleState(
+        timestamp_us=plant_state.time_us,
+        pos_enu_m=plant_state.pos_enu_m,
+        vel_enu_m_s=plant_state.vel_enu_m_s,
+        q_enu_flu=plant_state.q_enu_flu,
+        rate_flu_rad_s=plant_state.rate_flu_rad_s,
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class Sample:
+    """One logged control period."""
+
+    t_s: float
+    state: PlantState
+    setpoint: TrajectorySetpoint
+    saturated: bool
+
+
+def fly(
+    vehicle: Vehicle,
+    schedule: SetpointSchedule,
+    duration_s: float,
+    *,
+    params: ParamStore | None = None,
+    initial: PlantState | None = None,
+    plant: Plant | None = None,
+) -> list[Sample]:
+    """Fly ``schedule`` (simulated time [s] → setpoint) for ``duration_s`` and return the log.
+
+    The attitude loop and mixer run every ``1/LOOP_ATT_HZ``; the position loop every
+    ``1/LOOP_POS_HZ`` (rounded to a whole number of attitude periods); the plant advances one attitude
+    period per step with the last rotor command held.
+    """
+    p = params or ParamStore()
+    cascade = Cascade(vehicle, p)
+    plant = plant or Plant(vehicle)
+    att_hz = p.get_int("LOOP_ATT_HZ")
+    dt_att = 1.0 / att_hz
+    pos_every = max(1, round(att_hz / p.get_int("LOOP_POS_HZ")))
+    dt_pos = pos_every * dt_att
+    state = initial or plant.initial_state()
+    att_sp: AttitudeSetpoint | None = None
+    log: list[Sample] = []
+    steps = round(duration_s / dt_att)
+    for k in range(steps):
+        t = k * dt_att
+        sp = schedule(t)
+        vs = state_of(state)
+        if k % pos_every == 0 or att_sp is None:
+            att_sp = cascade.update_position(sp, vs, dt_pos)
+        cmd = cascade.update_attitude(att_sp, vs)
+        log.append(Sample(t, state, sp, cmd.saturated))
+        state = plant.advance(state, cmd.speed_rad_s, dt_att)
+    return log
+
+
+@dataclass(frozen=True, slots=True)
+class StepMetrics:
+    """Step-response figures of one axis.
+
+    Attributes:
+        rise_time_s: 10 % → 90 % of the step.
+        overshoot_frac: peak beyond the target as a fraction of the step size.
+        settling_time_s: last time the response was outside ±5 % of the step, from the step time.
+        final_error_m: |target − value| at the end of the log.
+    """
+
+    rise_time_s: float
+    overshoot_frac: float
+    settling_time_s: float
+    final_error_m: float
+
+
+def step_metrics(
+    times_s: Sequence[float], values: Sequence[float], start: float, target: float
+) -> StepMetrics:
+    """Rise time, overshoot, 5 % settling time and final error of a step from ``start`` to ``target``."""
+    span = target - start
+    if span == 0.0:
+        raise ValueError("zero step")
+    frac = [(v - start) / span for v in values]
+    t10 = next((t for t, f in zip(times_s, frac, strict=True) if f >= 0.1), math.inf)
+    t90 = next((t for t, f in zip(times_s, frac, strict=True) if f >= 0.9), math.inf)
+    overshoot = max(0.0, max(frac) - 1.0)
+    settle = 0.0
+    for t, f in zip(times_s, frac, strict=True):
+        if abs(f - 1.0) > 0.05:
+            settle = t
+    return StepMetrics(t90 - t10, overshoot, settle - times_s[0], abs(target - values[-1]))
+
+
+def _summary(frame: Frame, vehicle: Vehicle) -> str:
+    """Take off to 5 m, then 5 m steps in x, y and a 90° yaw turn; report what happened."""
+    hover = (0.0, 0.0, 5.0)
+
+    def schedule(t: float) -> TrajectorySetpoint:
+        if t < 10.0:
+            return TrajectorySetpoint(0, pos_enu_m=hover)
+        if t < 20.0:
+            return TrajectorySetpoint(0, pos_enu_m=(5.0, 0.0, 5.0))
+        if t < 30.0:
+            return TrajectorySetpoint(0, pos_enu_m=(5.0, 5.0, 5.0))
+        return TrajectorySetpoint(0, pos_enu_m=(5.0, 5.0, 5.0), yaw_rad=math.pi / 2)
+
+    log = fly(vehicle, schedule, 40.0)
+    t = [s.t_s for s in log]
+    lines = [
+        f"frame {frame.value}: {vehicle.name}, {len(log)} control periods, {t[-1] + 0.004:.1f} s simulated"
+    ]
+    parts = (
+        ("climb 0→5 m (up)", 0.0, 10.0, 2, 0.0, 5.0),
+        ("step +5 m east", 10.0, 20.0, 0, 0.0, 5.0),
+        ("step +5 m north", 20.0, 30.0, 1, 0.0, 5.0),
+    )
+    for label, t0, t1, axis, a, b in parts:
+        seg = [s for s in log if t0 <= s.t_s < t1]
+        m = step_metrics([s.t_s for s in seg], [s.state.pos_enu_m[axis] for s in seg], a, b)
+        lines.append(
+            f"  {label:18s} rise {m.rise_time_s:5.2f} s  overshoot {100 * m.overshoot_frac:4.1f} %  "
+            f"settle(5%) {m.settling_time_s:5.2f} s  final error {m.final_error_m * 100:.1f} cm"
+        )
+    seg = [s for s in log if s.t_s >= 30.0]
+    yaws = [quat_to_euler(s.state.q_enu_flu)[2] for s in seg]
+    m = step_metrics([s.t_s for s in seg], yaws, 0.0, math.pi / 2)
+    lines.append(
+        f"  {'yaw 0→90°':18s} rise {m.rise_time_s:5.2f} s  overshoot {100 * m.overshoot_frac:4.1f} %  "
+        f"settle(5%) {m.settling_time_s:5.2f} s  final error {math.degrees(m.final_error_m):.2f}°"
+    )
+    sat = sum(s.saturated for s in log)
+    lines.append(f"  mixer saturated in {sat} of {len(log)} periods")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m sitl.inprocess``: a short closed-loop flight of both airframes, with a summary."""
+    ap = argparse.ArgumentParser(description=_summary.__doc__)
+    ap.add_argument("--frame", choices=["x", "+", "both"], default="both")
+    ap.add_argument("--vehicle", help="vehicle TOML file (overrides --frame)")
+    args = ap.parse_args(argv)
+    try:
+        if args.vehicle:
+            vehicle = load_vehicle(args.vehicle)
+            print(_summary(vehicle.frame, vehicle))
+            return 0
+        frames = [Frame.X, Frame.PLUS] if args.frame == "both" else [Frame.parse(args.frame)]
+        for frame in frames:
+            print(_summary(frame, load_builtin_vehicle(frame)))
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
