@@ -132,3 +132,77 @@ class RotorCommand:
     speed_rad_s: tuple[float, float, float, float]
     achieved: WrenchSetpoint
     saturated: bool
+
+
+# --- sensor samples (what the SITL plant measures; the MAVLink edge converts HIL_SENSOR/HIL_GPS) ---------
+
+
+@dataclass(frozen=True, slots=True)
+class ImuSample:
+    """Accelerometer and gyroscope reading.
+
+    Attributes:
+        timestamp_us: sample time [µs].
+        accel_flu_m_s2: specific force (non-gravitational acceleration; +9.81 on z when level at rest)
+            [m/s², FLU].
+        gyro_flu_rad_s: body angular rate [rad/s, FLU].
+    """
+
+    timestamp_us: int
+    accel_flu_m_s2: Vec3
+    gyro_flu_rad_s: Vec3
+
+
+@dataclass(frozen=True, slots=True)
+class MagSample:
+    """Magnetometer reading.
+
+    Attributes:
+        timestamp_us: sample time [µs].
+        field_flu_gauss: magnetic field in the body frame [gauss, FLU].
+    """
+
+    timestamp_us: int
+    field_flu_gauss: Vec3
+
+
+@dataclass(frozen=True, slots=True)
+class BaroSample:
+    """Barometer reading.
+
+    Attributes:
+        timestamp_us: sample time [µs].
+        pressure_hpa: absolute static pressure [hPa].
+        temperature_c: air temperature [°C].
+    """
+
+    timestamp_us: int
+    pressure_hpa: float
+    temperature_c: float
+
+
+@dataclass(frozen=True, slots=True)
+class GpsSample:
+    """GNSS fix.
+
+    Attributes:
+        timestamp_us: sample time [µs].
+        lat_deg: WGS-84 latitude [deg].
+        lon_deg: WGS-84 longitude [deg].
+        alt_amsl_m: altitude above mean sea level [m].
+        vel_enu_m_s: ground velocity [m/s, ENU].
+        eph_m: horizontal position accuracy (1σ) [m].
+        epv_m: vertical position accuracy (1σ) [m].
+        fix_type: 0-1 no fix, 2 2D, 3 3D (MAVLink GPS_FIX_TYPE numbering).
+        satellites: satellites used.
+    """
+
+    timestamp_us: int
+    lat_deg: float
+    lon_deg: float
+    alt_amsl_m: float
+    vel_enu_m_s: Vec3
+    eph_m: float
+    epv_m: float
+    fix_type: int
+    satellites: int
