@@ -37,14 +37,16 @@ def isa_temperature_k(alt_amsl_m: float) -> float:
 
 def isa_pressure_hpa(alt_amsl_m: float) -> float:
     """ISA troposphere static pressure [hPa] at altitude ``alt_amsl_m`` [m, AMSL]."""
-    return SEA_LEVEL_PRESSURE_HPA * (isa_temperature_k(alt_amsl_m) / SEA_LEVEL_TEMPERATURE_K) ** _ISA_EXPONENT
+    return float(
+        SEA_LEVEL_PRESSURE_HPA * (isa_temperature_k(alt_amsl_m) / SEA_LEVEL_TEMPERATURE_K) ** _ISA_EXPONENT
+    )
 
 
 def isa_altitude_m(pressure_hpa: float) -> float:
     """Inverse of :func:`isa_pressure_hpa`: pressure altitude [m, AMSL] of ``pressure_hpa`` [hPa]."""
     if not pressure_hpa > 0.0:
         raise ValueError(f"pressure must be > 0 hPa, got {pressure_hpa}")
-    ratio = (pressure_hpa / SEA_LEVEL_PRESSURE_HPA) ** (1.0 / _ISA_EXPONENT)
+    ratio = float((pressure_hpa / SEA_LEVEL_PRESSURE_HPA) ** (1.0 / _ISA_EXPONENT))
     return (SEA_LEVEL_TEMPERATURE_K / TEMPERATURE_LAPSE_K_M) * (1.0 - ratio)
 
 

@@ -24,6 +24,8 @@ from autopilot.airframe import FloatArray, Vehicle
 from autopilot.messages import RotorCommand, WrenchSetpoint
 
 Vec4 = tuple[float, float, float, float]
+_isfinite = math.isfinite
+_sqrt = math.sqrt
 
 
 class Allocator:
@@ -31,11 +33,13 @@ class Allocator:
 
     __slots__ = (
         "_B",
+        "_collective",
         "_f_max",
+        "_inv_kf",
         "_inv_l",
-        "_kf",
         "_kf_over_km",
         "_m_inv",
+        "_pairs",
         "_priority",
         "effectiveness",
         "mixer",
@@ -54,10 +58,15 @@ class Allocator:
         )
         self._inv_l = 1.0 / vehicle.moment_arm_m
         self._kf_over_km = vehicle.kf_n_s2 / vehicle.km_nm_s2
-        self._kf = vehicle.kf_n_s2
+        self._inv_kf = 1.0 / vehicle.kf_n_s2
+        self._collective: Vec4 = (self._m_inv[0][0], self._m_inv[1][0], self._m_inv[2][0], self._m_inv[3][0])
+        # ordered rotor pairs whose yaw weights differ: the only pairs that can bound the yaw scale
+        self._pairs: tuple[tuple[int, int], ...] = tuple(
+            (i, j) for i in range(4) for j in range(4) if self._m_inv[i][3] != self._m_inv[j][3]
+        )
         self._f_max = vehicle.thrust_max_per_rotor_n
         self._priority = priority
-        if any(row[0] <= 0.0 for row in self._m_inv):
+        if min(self._collective) <= 0.0:
             raise ValueError("every rotor must carry part of the collective thrust")
 
     @property
@@ -101,64 +110,79 @@ class Allocator:
             ValueError: a non-finite demand (the mixer never turns NaN into motor commands).
         """
         tx, ty, tz = wrench.torque_flu_nm
-        if not (
-            math.isfinite(wrench.thrust_n) and math.isfinite(tx) and math.isfinite(ty) and math.isfinite(tz)
-        ):
-            raise ValueError(f"non-finite wrench demand {wrench}")
         u1 = wrench.thrust_n
+        if not (_isfinite(u1) and _isfinite(tx) and _isfinite(ty) and _isfinite(tz)):
+            raise ValueError(f"non-finite wrench demand {wrench}")
+        # seed eq. (31): the four demands
         u2, u3, u4 = tx * self._inv_l, ty * self._inv_l, tz * self._kf_over_km
+        (m00, m01, m02, m03), (m10, m11, m12, m13), (m20, m21, m22, m23), (m30, m31, m32, m33) = self._m_inv
         f_max = self._f_max
+        # roll/pitch and yaw parts of eq. (34) per rotor; the collective part is m_i0 · u1
+        r0, r1, r2, r3 = m01 * u2 + m02 * u3, m11 * u2 + m12 * u3, m21 * u2 + m22 * u3, m31 * u2 + m32 * u3
+        y0, y1, y2, y3 = m03 * u4, m13 * u4, m23 * u4, m33 * u4
         if self._priority:
-            thrusts, saturated = self._prioritised(u1, u2, u3, u4)
+            f0, f1, f2, f3, saturated = self._prioritised(u1, (r0, r1, r2, r3), (y0, y1, y2, y3))
         else:
-            raw = self.thrusts_unlimited((u1, u2, u3, u4))
-            clipped = [min(f_max, max(0.0, f)) for f in raw]
-            saturated = clipped != list(raw)
-            thrusts = (clipped[0], clipped[1], clipped[2], clipped[3])
-        kf = self._kf
-        speeds = (
-            math.sqrt(thrusts[0] / kf),
-            math.sqrt(thrusts[1] / kf),
-            math.sqrt(thrusts[2] / kf),
-            math.sqrt(thrusts[3] / kf),
-        )
+            f0 = min(f_max, max(0.0, m00 * u1 + r0 + y0))
+            f1 = min(f_max, max(0.0, m10 * u1 + r1 + y1))
+            f2 = min(f_max, max(0.0, m20 * u1 + r2 + y2))
+            f3 = min(f_max, max(0.0, m30 * u1 + r3 + y3))
+            saturated = (
+                f0 != m00 * u1 + r0 + y0
+                or f1 != m10 * u1 + r1 + y1
+                or f2 != m20 * u1 + r2 + y2
+                or f3 != m30 * u1 + r3 + y3
+            )
+        thrusts = (f0, f1, f2, f3)
+        inv_kf = self._inv_kf
+        speeds = (_sqrt(f0 * inv_kf), _sqrt(f1 * inv_kf), _sqrt(f2 * inv_kf), _sqrt(f3 * inv_kf))
         return RotorCommand(
             wrench.timestamp_us, thrusts, speeds, self.wrench_of(thrusts, wrench.timestamp_us), saturated
         )
 
-    def _prioritised(self, u1: float, u2: float, u3: float, u4: float) -> tuple[Vec4, bool]:
-        """Seed step 22: roll/pitch first, then yaw, then collective thrust absorbs the rest."""
+    def _prioritised(self, u1: float, rp: Vec4, yw: Vec4) -> tuple[float, float, float, float, bool]:
+        """Seed step 22: roll/pitch first, then yaw, then collective thrust absorbs the rest.
+
+        Args:
+            u1: demanded ΣF [N].
+            rp: per-rotor roll/pitch thrust deviations [N].
+            yw: per-rotor yaw thrust deviations [N].
+        """
         f_max = self._f_max
-        m = self._m_inv
-        rp = [row[1] * u2 + row[2] * u3 for row in m]
-        yw = [row[3] * u4 for row in m]
-        col = [row[0] for row in m]  # > 0 for every rotor (checked at construction)
+        r0, r1, r2, r3 = rp
         saturated = False
-        # 1. roll and pitch: the spread between rotors must fit into [0, F_max]
-        span = max(rp) - min(rp)
+        # 1. roll and pitch: their spread between rotors must fit into [0, F_max]
+        span = max(r0, r1, r2, r3) - min(r0, r1, r2, r3)
         if span > f_max:
             scale = f_max / span
-            rp = [v * scale for v in rp]
+            r0, r1, r2, r3 = r0 * scale, r1 * scale, r2 * scale, r3 * scale
             saturated = True
-        # 2. yaw: largest k in [0, 1] with spread(rp + k·yw) ≤ F_max (pairwise linear constraints)
+        # 2. yaw: largest k in [0, 1] with spread(rp + k·yw) ≤ F_max. Each ordered rotor pair (i, j)
+        # whose yaw deviation grows apart gives the linear bound k ≤ (F_max − (rp_i − rp_j))/(yw_i − yw_j).
+        rps = (r0, r1, r2, r3)
         k = 1.0
-        for i in range(4):
-            for j in range(4):
-                slope = yw[i] - yw[j]
-                if slope > 0.0:
-                    k_ij = (f_max - (rp[i] - rp[j])) / slope
-                    if k_ij < k:
-                        k = max(0.0, k_ij)
+        for i, j in self._pairs:
+            slope = yw[i] - yw[j]
+            if slope > 0.0:
+                k_ij = (f_max - (rps[i] - rps[j])) / slope
+                if k_ij < k:
+                    k = k_ij if k_ij > 0.0 else 0.0
         if k < 1.0:
             saturated = True
-        d = [a + k * b for a, b in zip(rp, yw, strict=True)]
-        # 3. collective: the feasible interval of ΣF given the differential part d
-        lo = max(-d[i] / col[i] for i in range(4))
-        hi = min((f_max - d[i]) / col[i] for i in range(4))
+        d0, d1, d2, d3 = r0 + k * yw[0], r1 + k * yw[1], r2 + k * yw[2], r3 + k * yw[3]
+        # 3. collective: the interval of ΣF that keeps every rotor in [0, F_max] given the deviations d
+        c0, c1, c2, c3 = self._collective
+        lo = max(-d0 / c0, -d1 / c1, -d2 / c2, -d3 / c3)
+        hi = min((f_max - d0) / c0, (f_max - d1) / c1, (f_max - d2) / c2, (f_max - d3) / c3)
         s = u1
         if s < lo:
             s, saturated = lo, True
         elif s > hi:
             s, saturated = (hi if hi >= lo else lo), True
-        out = [min(f_max, max(0.0, col[i] * s + d[i])) for i in range(4)]
-        return (out[0], out[1], out[2], out[3]), saturated
+        return (
+            min(f_max, max(0.0, c0 * s + d0)),
+            min(f_max, max(0.0, c1 * s + d1)),
+            min(f_max, max(0.0, c2 * s + d2)),
+            min(f_max, max(0.0, c3 * s + d3)),
+            saturated,
+        )

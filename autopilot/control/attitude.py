@@ -26,12 +26,15 @@ _COS_TILT_COMP_FLOOR = math.cos(math.radians(70.0))  # bound the tilt-compensati
 class EulerAttitudePd:
     """Seed eq. (29)–(31): Euler-angle PD to angular acceleration, then torque and thrust."""
 
-    __slots__ = ("_gains", "_inertia", "_mass_kg")
+    __slots__ = ("_euler_d", "_gains", "_inertia", "_mass_kg", "_q_d")
 
     def __init__(self, vehicle: Vehicle, gains: AttitudeGains) -> None:
         self._inertia = vehicle.inertia_kg_m2
         self._mass_kg = vehicle.mass_kg
         self._gains = gains
+        # The setpoint changes at the position-loop rate, this law runs 5× faster: convert q_d once.
+        self._q_d: tuple[float, float, float, float] | None = None
+        self._euler_d = (0.0, 0.0, 0.0)
 
     def set_gains(self, gains: AttitudeGains) -> None:
         """Use new gains from the next update on."""
@@ -49,7 +52,10 @@ class EulerAttitudePd:
         """
         g = self._gains
         roll, pitch, yaw = quat_to_euler(state.q_enu_flu)
-        roll_d, pitch_d, yaw_d = quat_to_euler(sp.q_enu_flu_d)
+        if sp.q_enu_flu_d != self._q_d:
+            self._q_d = sp.q_enu_flu_d
+            self._euler_d = quat_to_euler(sp.q_enu_flu_d)
+        roll_d, pitch_d, yaw_d = self._euler_d
         p, q, r = state.rate_flu_rad_s
         pd, qd, rd = sp.rate_flu_rad_s_d
         kpx, kpy, kpz = g.kp

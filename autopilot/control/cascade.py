@@ -23,6 +23,8 @@ from autopilot.control.tilt import euler_tilt, geometric_tilt
 from autopilot.messages import AttitudeSetpoint, RotorCommand, TrajectorySetpoint, VehicleState
 from autopilot.params import ParamStore
 
+_isfinite = math.isfinite
+
 
 class InvalidSetpointError(ValueError):
     """A setpoint or state with NaN/Inf fields; the cascade refuses it and keeps its previous output."""
@@ -34,6 +36,16 @@ def _finite(values: tuple[float, ...] | None) -> bool:
 
 def check_setpoint(sp: TrajectorySetpoint) -> None:
     """Raise :class:`InvalidSetpointError` naming the first non-finite field of ``sp``."""
+    # fast path first: this runs every position-loop tick
+    p, v, a = sp.pos_enu_m, sp.vel_enu_m_s, sp.acc_enu_m_s2
+    if (
+        (p is None or (_isfinite(p[0]) and _isfinite(p[1]) and _isfinite(p[2])))
+        and (v is None or (_isfinite(v[0]) and _isfinite(v[1]) and _isfinite(v[2])))
+        and (a is None or (_isfinite(a[0]) and _isfinite(a[1]) and _isfinite(a[2])))
+        and _isfinite(sp.yaw_rad)
+        and _isfinite(sp.yaw_rate_rad_s)
+    ):
+        return
     for name in ("pos_enu_m", "vel_enu_m_s", "acc_enu_m_s2"):
         if not _finite(getattr(sp, name)):
             raise InvalidSetpointError(f"setpoint field {name} is not finite: {getattr(sp, name)}")
@@ -44,6 +56,11 @@ def check_setpoint(sp: TrajectorySetpoint) -> None:
 
 def check_state(state: VehicleState) -> None:
     """Raise :class:`InvalidSetpointError` if the state estimate holds NaN/Inf."""
+    # x − x is 0.0 for every finite x and NaN for NaN or ±Inf: one sum tests all 13 numbers
+    p, v, q, w = state.pos_enu_m, state.vel_enu_m_s, state.q_enu_flu, state.rate_flu_rad_s
+    total = p[0] + p[1] + p[2] + v[0] + v[1] + v[2] + q[0] + q[1] + q[2] + q[3] + w[0] + w[1] + w[2]
+    if total - total == 0.0:
+        return
     for name in ("pos_enu_m", "vel_enu_m_s", "q_enu_flu", "rate_flu_rad_s"):
         if not _finite(getattr(state, name)):
             raise InvalidSetpointError(f"state field {name} is not finite")

@@ -16,7 +16,7 @@ import math
 
 from autopilot.airframe import STANDARD_GRAVITY_M_S2
 from autopilot.messages import AccelerationSetpoint, AttitudeSetpoint
-from autopilot.rotation import body_rates_from_euler_rates, euler_to_quat, matrix_to_quat
+from autopilot.rotation import euler_to_quat, matrix_to_quat
 
 _G = STANDARD_GRAVITY_M_S2
 _MIN_SPECIFIC_THRUST_M_S2 = (
@@ -49,12 +49,15 @@ def euler_tilt(acc_sp: AccelerationSetpoint, tilt_max_rad: float) -> AttitudeSet
     if tilt > tilt_max_rad:
         scale = tilt_max_rad / tilt
         roll, pitch = roll * scale, pitch * scale
-    return AttitudeSetpoint(
-        timestamp_us=acc_sp.timestamp_us,
-        q_enu_flu_d=euler_to_quat(roll, pitch, psi),
-        thrust_acc_enu_m_s2=(ax, ay, spec),
-        rate_flu_rad_s_d=body_rates_from_euler_rates(roll, pitch, (0.0, 0.0, acc_sp.yaw_rate_rad_s)),
+    # yaw-rate feed-forward mapped through eq. (4): (p, q, r) = W(φ, θ) (0, 0, ψ̇)
+    yaw_rate = acc_sp.yaw_rate_rad_s
+    cos_pitch = math.cos(pitch)
+    rate_ff = (
+        -math.sin(pitch) * yaw_rate,
+        math.sin(roll) * cos_pitch * yaw_rate,
+        math.cos(roll) * cos_pitch * yaw_rate,
     )
+    return AttitudeSetpoint(acc_sp.timestamp_us, euler_to_quat(roll, pitch, psi), (ax, ay, spec), rate_ff)
 
 
 def geometric_tilt(acc_sp: AccelerationSetpoint, tilt_max_rad: float) -> AttitudeSetpoint:

@@ -1,0 +1,331 @@
+"""Attitude: a multiplicative EKF (error-state) with gyro-bias states, on filterpy's ``KalmanFilter``.
+
+Nominal state (plain floats): attitude ``q_enu_flu`` (Hamilton, body FLU → world ENU) and gyro bias
+``b_g`` [rad/s, FLU]. Error state (the filterpy filter, 6 states, always zero between steps):
+
+* ``δθ`` [rad, FLU]: body-frame small rotation, ``q_true = q ⊗ Exp(δθ)``;
+* ``δb_g`` [rad/s, FLU]: gyro-bias error, ``b_true = b_g + δb_g``.
+
+Propagation with the bias-corrected gyro ``ω̂ = ω_m − b_g`` over ``dt``:
+``q ← q ⊗ Exp(ω̂ dt)``, and for the error ``δθ⁺ = Exp(ω̂ dt)ᵀ δθ − dt δb_g``, ``δb_g⁺ = δb_g``, with
+process noise ``σ_g² dt`` (angle random walk) and ``σ_bg² dt`` (bias random walk).
+
+Measurements, each an innovation ``y`` with Jacobian ``H = ∂y/∂(δθ, δb_g)``:
+
+* gravity direction: ``y = f/|f| − R̂ᵀ ẑ``, ``H = [[R̂ᵀẑ]×, 0]`` (first order in δθ);
+* magnetic heading (tilt-compensated, only yaw is corrected): ``y = wrap(ψ_ref − ψ(R̂ m))``,
+  ``H = [R̂₃, 0]`` with ``R̂₃`` the third row of ``R̂`` (the world-z part of ``R̂ δθ``);
+* GPS-velocity tilt aiding: the acceleration residual ``d = (Δv_imu − Δv_gps)/T`` [m/s², ENU] of
+  the accelerometer rotated with ``R̂`` against GPS over ``T``: ``d ≈ R̂ [f̄]× δθ``.
+
+After a fused update the error is injected into the nominal state and the error state reset to zero
+(the covariance reset Jacobian ``I − ½[δθ]×`` is taken as identity: δθ is small).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from filterpy.kalman import KalmanFilter
+
+from autopilot.estimation._kalman import FloatArray, UpdateResult, gated_update
+from autopilot.estimation.config import EstimatorConfig
+from autopilot.rotation import (
+    QUAT_IDENTITY,
+    Quat,
+    Vec3,
+    cross,
+    mat_mul,
+    matrix_to_quat,
+    quat_multiply,
+    quat_normalize,
+    quat_rotate,
+    quat_to_matrix,
+    wrap_pi,
+)
+
+_ZERO3: Vec3 = (0.0, 0.0, 0.0)
+_SMALL_ANGLE_RAD = 1e-9
+_MIN_ALIGN_NORM = 1e-6
+"""Vectors shorter than this (after normalisation of the inputs) make the TRIAD alignment degenerate."""
+
+
+def _unit(v: Vec3) -> Vec3 | None:
+    n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    if not (n > 0.0 and math.isfinite(n)):
+        return None
+    return (v[0] / n, v[1] / n, v[2] / n)
+
+
+def align_triad(accel_flu_m_s2: Vec3, mag_flu_gauss: Vec3, mag_ref_enu_gauss: Vec3) -> Quat | None:
+    """``q_enu_flu`` from one accelerometer and one magnetometer sample (TRIAD).
+
+    The accelerometer fixes "up" exactly (``R f/|f| = ẑ``, tilt); the magnetometer fixes only the
+    heading, by aligning the horizontal part of ``R m`` with that of the reference field.
+
+    Args:
+        accel_flu_m_s2: specific force at rest [m/s², FLU].
+        mag_flu_gauss: measured field [gauss, FLU].
+        mag_ref_enu_gauss: reference field at the place [gauss, ENU].
+
+    Returns:
+        The attitude, or None if a vector is zero or the field is (anti)parallel to up.
+    """
+    t1 = _unit(accel_flu_m_s2)
+    m_b = _unit(mag_flu_gauss)
+    m_w = _unit(mag_ref_enu_gauss)
+    if t1 is None or m_b is None or m_w is None:
+        return None
+    t2 = _unit(cross(t1, m_b))
+    w2 = _unit((-m_w[1], m_w[0], 0.0))  # ẑ × m_ref
+    if t2 is None or w2 is None:
+        return None
+    if math.hypot(m_w[0], m_w[1]) < _MIN_ALIGN_NORM:
+        return None
+    t3 = cross(t1, t2)
+    w1: Vec3 = (0.0, 0.0, 1.0)
+    w3 = cross(w1, w2)
+    R = tuple(w1[i] * t1[j] + w2[i] * t2[j] + w3[i] * t3[j] for i in range(3) for j in range(3))
+    return matrix_to_quat(R)  # type: ignore[arg-type]
+
+
+class AttitudeMekf:
+    """Multiplicative EKF for attitude and gyro bias (see the module docstring for the model).
+
+    Args:
+        config: tuning; the noise densities, limits and initial uncertainties are read from it.
+    """
+
+    __slots__ = (
+        "_F",
+        "_H1",
+        "_H3",
+        "_Q",
+        "_R1",
+        "_R3",
+        "_bias",
+        "_cfg",
+        "_dt_cached_s",
+        "_kf",
+        "_q",
+        "_rate",
+        "_z1",
+        "_z3",
+        "initialised",
+    )
+
+    def __init__(self, config: EstimatorConfig) -> None:
+        self._cfg = config
+        self._kf = KalmanFilter(dim_x=6, dim_z=3)
+        self._F: FloatArray = np.eye(6)
+        self._Q: FloatArray = np.zeros((6, 6))
+        self._H3: FloatArray = np.zeros((3, 6))
+        self._H1: FloatArray = np.zeros((1, 6))
+        self._R3: FloatArray = np.zeros((3, 3))
+        self._R1: FloatArray = np.zeros((1, 1))
+        self._z3: FloatArray = np.zeros((3, 1))
+        self._z1: FloatArray = np.zeros((1, 1))
+        self._dt_cached_s = -1.0
+        self._q: Quat = QUAT_IDENTITY
+        self._bias: Vec3 = _ZERO3
+        self._rate: Vec3 = _ZERO3
+        self.initialised = False
+
+    # --- state ---------------------------------------------------------------------------------------
+
+    @property
+    def q_enu_flu(self) -> Quat:
+        """Attitude estimate, body FLU → world ENU."""
+        return self._q
+
+    @property
+    def rate_flu_rad_s(self) -> Vec3:
+        """Last gyro sample minus the bias estimate [rad/s, FLU]."""
+        return self._rate
+
+    @property
+    def gyro_bias_flu_rad_s(self) -> Vec3:
+        """Gyro bias estimate [rad/s, FLU]."""
+        return self._bias
+
+    def attitude_std_rad(self) -> Vec3:
+        """√diag of the δθ covariance [rad, FLU]."""
+        d = np.sqrt(np.diag(self._kf.P)[0:3]).tolist()
+        return (d[0], d[1], d[2])
+
+    def gyro_bias_std_rad_s(self) -> Vec3:
+        """√diag of the gyro-bias covariance [rad/s, FLU]."""
+        d = np.sqrt(np.diag(self._kf.P)[3:6]).tolist()
+        return (d[0], d[1], d[2])
+
+    def reset(self) -> None:
+        """Forget everything: uninitialised, identity attitude, zero bias."""
+        self._kf.x = np.zeros((6, 1))
+        self._kf.P = np.eye(6)
+        self._q = QUAT_IDENTITY
+        self._bias = _ZERO3
+        self._rate = _ZERO3
+        self._dt_cached_s = -1.0
+        self.initialised = False
+
+    def initialise(self, q_enu_flu: Quat) -> None:
+        """Start from ``q_enu_flu`` with the configured initial uncertainties and zero bias."""
+        c = self._cfg
+        self._q = quat_normalize(q_enu_flu)
+        self._bias = _ZERO3
+        self._rate = _ZERO3
+        self._kf.x = np.zeros((6, 1))
+        self._kf.P = np.diag(
+            [
+                c.init_tilt_std_rad**2,
+                c.init_tilt_std_rad**2,
+                c.init_yaw_std_rad**2,
+                c.init_gyro_bias_std_rad_s**2,
+                c.init_gyro_bias_std_rad_s**2,
+                c.init_gyro_bias_std_rad_s**2,
+            ]
+        )
+        self.initialised = True
+
+    def rotate_about_world_z(self, angle_rad: float) -> None:
+        """Turn the estimate by ``angle_rad`` about world z (a change of magnetic reference)."""
+        half = 0.5 * angle_rad
+        self._q = quat_normalize(quat_multiply((math.cos(half), 0.0, 0.0, math.sin(half)), self._q))
+
+    # --- propagation ------------------------------------------------------------------------------------
+
+    def _set_dt(self, dt_s: float) -> None:
+        c = self._cfg
+        F, Q = self._F, self._Q
+        F[0, 3] = F[1, 4] = F[2, 5] = -dt_s
+        qg = c.gyro_noise_density_rad_s_sqrt_hz**2 * dt_s
+        qb = c.gyro_bias_rw_rad_s2_sqrt_hz**2 * dt_s
+        Q[0, 0] = Q[1, 1] = Q[2, 2] = qg
+        Q[3, 3] = Q[4, 4] = Q[5, 5] = qb
+        self._dt_cached_s = dt_s
+
+    def predict(self, gyro_flu_rad_s: Vec3, dt_s: float) -> None:
+        """Integrate one gyro sample over ``dt_s`` [s] (nominal quaternion and error covariance)."""
+        bx, by, bz = self._bias
+        wx, wy, wz = gyro_flu_rad_s[0] - bx, gyro_flu_rad_s[1] - by, gyro_flu_rad_s[2] - bz
+        self._rate = (wx, wy, wz)
+        tx, ty, tz = wx * dt_s, wy * dt_s, wz * dt_s
+        angle = math.sqrt(tx * tx + ty * ty + tz * tz)
+        if angle > _SMALL_ANGLE_RAD:
+            s = math.sin(0.5 * angle) / angle
+            dq: Quat = (math.cos(0.5 * angle), tx * s, ty * s, tz * s)
+        else:
+            dq = (1.0, 0.5 * tx, 0.5 * ty, 0.5 * tz)
+        qw, qx, qy, qz = quat_multiply(self._q, dq)
+        n = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        self._q = (qw * n, qx * n, qy * n, qz * n)
+        if dt_s != self._dt_cached_s:
+            self._set_dt(dt_s)
+        # Φ_θθ = Exp(ω̂ dt)ᵀ: the rotation matrix of dq, transposed
+        r = quat_to_matrix(dq)
+        F = self._F
+        F[0, 0], F[0, 1], F[0, 2] = r[0], r[3], r[6]
+        F[1, 0], F[1, 1], F[1, 2] = r[1], r[4], r[7]
+        F[2, 0], F[2, 1], F[2, 2] = r[2], r[5], r[8]
+        self._kf.predict(F=F, Q=self._Q)
+
+    # --- measurement updates ------------------------------------------------------------------------------
+
+    def _inject(self) -> None:
+        """Move the fused error into the nominal state and zero the error state."""
+        kf = self._kf
+        dx = kf.x[:, 0].tolist()
+        dq: Quat = (1.0, 0.5 * dx[0], 0.5 * dx[1], 0.5 * dx[2])
+        self._q = quat_normalize(quat_multiply(self._q, dq))
+        lim = self._cfg.gyro_bias_limit_rad_s
+        b = self._bias
+        self._bias = (
+            min(lim, max(-lim, b[0] + dx[3])),
+            min(lim, max(-lim, b[1] + dx[4])),
+            min(lim, max(-lim, b[2] + dx[5])),
+        )
+        kf.x.fill(0.0)
+
+    def _up_in_body(self) -> Vec3:
+        """``R̂ᵀ ẑ``: world up in body coordinates (the third row of R̂)."""
+        w, x, y, z = self._q
+        return (2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
+
+    def fuse_gravity(self, accel_flu_m_s2: Vec3, sigma_rad: float, gate_sigma: float) -> UpdateResult | None:
+        """Fuse the specific-force direction as "up" with 1σ ``sigma_rad`` per axis.
+
+        Returns None (nothing attempted) if the specific force is zero.
+        """
+        f = _unit(accel_flu_m_s2)
+        if f is None:
+            return None
+        h1, h2, h3 = self._up_in_body()
+        z, H, R = self._z3, self._H3, self._R3
+        z[0, 0], z[1, 0], z[2, 0] = f[0] - h1, f[1] - h2, f[2] - h3
+        H[0, 1], H[0, 2] = -h3, h2
+        H[1, 0], H[1, 2] = h3, -h1
+        H[2, 0], H[2, 1] = -h2, h1
+        R[0, 0] = R[1, 1] = R[2, 2] = sigma_rad * sigma_rad
+        result = gated_update(self._kf, z, H, R, gate_sigma)
+        if result.accepted:
+            self._inject()
+        return result
+
+    def fuse_heading(
+        self, mag_flu_gauss: Vec3, ref_heading_rad: float, gate_sigma: float
+    ) -> UpdateResult | None:
+        """Fuse the tilt-compensated magnetic heading against the reference field's heading.
+
+        Args:
+            mag_flu_gauss: measured field [gauss, FLU].
+            ref_heading_rad: ``atan2(B_north, B_east)`` of the reference field [rad, ENU].
+            gate_sigma: innovation gate [σ].
+
+        Returns:
+            None if the measured field has no horizontal component in the current estimate.
+        """
+        c = self._cfg
+        m_w = quat_rotate(self._q, mag_flu_gauss)
+        horizontal = math.hypot(m_w[0], m_w[1])
+        if not horizontal > 0.0:
+            return None
+        sigma = max(c.mag_noise_gauss / horizontal, c.mag_heading_noise_min_rad)
+        h1, h2, h3 = self._up_in_body()
+        self._z1[0, 0] = wrap_pi(ref_heading_rad - math.atan2(m_w[1], m_w[0]))
+        H = self._H1
+        H[0, 0], H[0, 1], H[0, 2] = h1, h2, h3
+        self._R1[0, 0] = sigma * sigma
+        result = gated_update(self._kf, self._z1, H, self._R1, gate_sigma)
+        if result.accepted:
+            self._inject()
+        return result
+
+    def fuse_tilt_aid(
+        self, residual_enu_m_s2: Vec3, mean_accel_flu_m_s2: Vec3, sigma_m_s2: float, gate_sigma: float
+    ) -> UpdateResult:
+        """Fuse the IMU−GPS delta-velocity residual ``d ≈ R̂ [f̄]× δθ``.
+
+        Args:
+            residual_enu_m_s2: ``(Δv_imu − Δv_gps)/T`` [m/s², ENU], Δv_imu from ``R̂ f − g ẑ``.
+            mean_accel_flu_m_s2: mean specific force over the window ``f̄`` [m/s², FLU].
+            sigma_m_s2: 1σ of the residual per axis [m/s²].
+            gate_sigma: innovation gate [σ].
+        """
+        f1, f2, f3 = mean_accel_flu_m_s2
+        skew = (0.0, -f3, f2, f3, 0.0, -f1, -f2, f1, 0.0)
+        Hs = mat_mul(quat_to_matrix(self._q), skew)  # type: ignore[arg-type]
+        H = self._H3
+        H[0, 0], H[0, 1], H[0, 2] = Hs[0], Hs[1], Hs[2]
+        H[1, 0], H[1, 1], H[1, 2] = Hs[3], Hs[4], Hs[5]
+        H[2, 0], H[2, 1], H[2, 2] = Hs[6], Hs[7], Hs[8]
+        z = self._z3
+        z[0, 0], z[1, 0], z[2, 0] = residual_enu_m_s2
+        R = self._R3
+        R[0, 0] = R[1, 1] = R[2, 2] = sigma_m_s2 * sigma_m_s2
+        result = gated_update(self._kf, z, H, R, gate_sigma)
+        # the gravity update leaves the diagonal of H zero; restore the pattern it relies on
+        H[0, 0] = H[1, 1] = H[2, 2] = 0.0
+        if result.accepted:
+            self._inject()
+        return result

@@ -1,0 +1,165 @@
+"""Every tuning constant of the estimator, in one typed, frozen dataclass.
+
+The defaults are designed for the SITL plant's default sensor models (see the module docstring of
+:mod:`autopilot.estimation`); a real airframe changes them here and nowhere else.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True, slots=True)
+class EstimatorConfig:
+    """Tuning of the attitude MEKF and the position/velocity Kalman filter.
+
+    Noise figures are 1σ. A "density" is the one-sided spectral density of a white process: the
+    variance it adds over ``dt`` seconds is ``density² · dt``.
+
+    Timing:
+        imu_dt_max_s: longest IMU interval integrated in one step [s]; a longer gap (dropout) is
+            integrated as this much, so one late sample cannot throw the state far.
+        accel_fusion_interval_us: period of the accelerometer gravity-direction update [µs]; the
+            latest sample is fused, the ones in between only propagate.
+        mag_fusion_interval_us: period of the magnetometer heading update [µs] (latest sample fused).
+        baro_fusion_interval_us: period of the barometer update [µs]; samples in between are averaged.
+
+    Attitude (error state: body-frame attitude error δθ [rad, FLU], gyro bias error [rad/s, FLU]):
+        gyro_noise_density_rad_s_sqrt_hz: gyro white noise [rad/s/√Hz] (angle random walk).
+        gyro_bias_rw_rad_s2_sqrt_hz: gyro bias random walk [rad/s²/√Hz].
+        gyro_bias_limit_rad_s: the bias estimate is clipped to ±this per axis [rad/s].
+        accel_dir_noise_rad: 1σ of the specific-force direction as a measurement of "up" in steady
+            flight, per fused sample [rad] (covers sensor noise, vibration and hover wobble).
+        accel_manoeuvre_noise_gain: extra direction σ per unit of manoeuvre ratio ``e/g`` [rad/rad],
+            where ``e`` [m/s²] is the estimated non-gravitational acceleration (see ``accel_gate_m_s2``).
+        accel_gate_m_s2: no gravity update while the estimated kinematic acceleration magnitude
+            ``e = max(|R̂ f − g ẑ|, |a_gps|)`` exceeds this [m/s²].
+        mag_noise_gauss: magnetometer white noise per axis [gauss]; the heading σ is this over the
+            horizontal field strength.
+        mag_heading_noise_min_rad: floor of the heading measurement σ [rad] (soft iron, model error).
+        mag_strength_gate_frac: skip the heading update when ``|B|`` departs from the reference
+            strength by more than this fraction (magnetic disturbance) [-].
+        init_tilt_std_rad: 1σ of roll/pitch after the accelerometer alignment [rad].
+        init_yaw_std_rad: 1σ of yaw after the magnetometer alignment [rad].
+        init_gyro_bias_std_rad_s: 1σ of the unknown turn-on gyro bias [rad/s].
+
+    GPS-velocity tilt aiding (the accelerometer alone cannot tell tilt from acceleration in flight):
+        tilt_aid_window_s: span of the delta-velocity comparison (IMU vs. GPS) [s].
+        tilt_aid_extra_noise_m_s2: σ added to the delta-velocity acceleration residual for timing
+            misalignment and model error [m/s²].
+
+    Position / velocity (state: pos ENU [m], vel ENU [m/s], accel bias along body z [m/s²], baro
+    offset [m]):
+        accel_noise_density_m_s2_sqrt_hz: accelerometer white noise [m/s²/√Hz].
+        vel_process_noise_m_s2_sqrt_hz: extra velocity process noise for attitude error, drag and
+            timing (added in quadrature to the accelerometer noise) [m/s²/√Hz].
+        accel_bias_rw_m_s3_sqrt_hz: accelerometer bias random walk [m/s³/√Hz].
+        accel_bias_limit_m_s2: the body-z accel bias estimate is clipped to ±this [m/s²].
+        baro_noise_m: barometric altitude σ of one sample [m] (averaging n samples divides the
+            variance by n).
+        baro_offset_rw_m_s_sqrt_hz: random walk of the baro−GPS altitude offset [m/√s] (weather,
+            temperature, ground effect).
+        gps_eph_floor_m: lower bound on the horizontal GPS σ taken from the fix's ``eph`` [m].
+        gps_epv_floor_m: lower bound on the vertical GPS σ taken from the fix's ``epv`` [m].
+        gps_vel_noise_m_s: GPS velocity σ per axis [m/s].
+        gps_min_fix_type: fixes with a lower ``fix_type`` are ignored (3 = 3D).
+        gps_reset_timeout_us: after this long with every GPS position rejected [µs], the position is
+            reset to GPS (a lasting jump is a new truth, not an outlier).
+        init_vel_std_m_s: 1σ of the velocity at the GPS alignment [m/s].
+        init_accel_bias_std_m_s2: 1σ of the unknown turn-on accel bias along body z [m/s²].
+        init_baro_offset_std_m: 1σ of the baro offset at alignment [m].
+
+    Gating and reference:
+        innovation_gate_sigma: an update whose innovation exceeds this many σ of its predicted
+            innovation covariance on any axis is rejected and counted [-].
+        mag_reference_lat_deg / mag_reference_lon_deg / mag_reference_alt_m: where the dipole field
+            is evaluated until an origin is known (defaults: the SITL/HIL home) [deg, deg, m AMSL].
+    """
+
+    # timing
+    imu_dt_max_s: float = 0.02
+    accel_fusion_interval_us: int = 20_000
+    mag_fusion_interval_us: int = 20_000
+    baro_fusion_interval_us: int = 20_000
+    # attitude
+    gyro_noise_density_rad_s_sqrt_hz: float = 3.0e-4
+    gyro_bias_rw_rad_s2_sqrt_hz: float = 4.0e-5
+    gyro_bias_limit_rad_s: float = 0.2
+    accel_dir_noise_rad: float = 0.03
+    accel_manoeuvre_noise_gain: float = 4.0
+    accel_gate_m_s2: float = 2.5
+    mag_noise_gauss: float = 0.002
+    mag_heading_noise_min_rad: float = 0.02
+    mag_strength_gate_frac: float = 0.4
+    init_tilt_std_rad: float = 0.05
+    init_yaw_std_rad: float = 0.1
+    init_gyro_bias_std_rad_s: float = 0.01
+    # tilt aiding
+    tilt_aid_window_s: float = 0.5
+    tilt_aid_extra_noise_m_s2: float = 0.05
+    # position / velocity
+    accel_noise_density_m_s2_sqrt_hz: float = 2.0e-3
+    vel_process_noise_m_s2_sqrt_hz: float = 0.05
+    accel_bias_rw_m_s3_sqrt_hz: float = 3.0e-4
+    accel_bias_limit_m_s2: float = 1.0
+    baro_noise_m: float = 0.1
+    baro_offset_rw_m_s_sqrt_hz: float = 0.02
+    gps_eph_floor_m: float = 0.1
+    gps_epv_floor_m: float = 0.2
+    gps_vel_noise_m_s: float = 0.03
+    gps_min_fix_type: int = 3
+    gps_reset_timeout_us: int = 5_000_000
+    init_vel_std_m_s: float = 0.5
+    init_accel_bias_std_m_s2: float = 0.2
+    init_baro_offset_std_m: float = 0.5
+    # gating and reference
+    innovation_gate_sigma: float = 5.0
+    mag_reference_lat_deg: float = 47.397742
+    mag_reference_lon_deg: float = 8.545594
+    mag_reference_alt_m: float = 488.0
+
+    def __post_init__(self) -> None:
+        positive = (
+            "imu_dt_max_s",
+            "accel_fusion_interval_us",
+            "mag_fusion_interval_us",
+            "baro_fusion_interval_us",
+            "gyro_noise_density_rad_s_sqrt_hz",
+            "gyro_bias_rw_rad_s2_sqrt_hz",
+            "gyro_bias_limit_rad_s",
+            "accel_dir_noise_rad",
+            "accel_gate_m_s2",
+            "mag_heading_noise_min_rad",
+            "mag_strength_gate_frac",
+            "init_tilt_std_rad",
+            "init_yaw_std_rad",
+            "init_gyro_bias_std_rad_s",
+            "tilt_aid_window_s",
+            "accel_noise_density_m_s2_sqrt_hz",
+            "accel_bias_rw_m_s3_sqrt_hz",
+            "accel_bias_limit_m_s2",
+            "baro_noise_m",
+            "baro_offset_rw_m_s_sqrt_hz",
+            "gps_eph_floor_m",
+            "gps_epv_floor_m",
+            "gps_vel_noise_m_s",
+            "gps_reset_timeout_us",
+            "init_vel_std_m_s",
+            "init_accel_bias_std_m_s2",
+            "init_baro_offset_std_m",
+            "innovation_gate_sigma",
+        )
+        for name in positive:
+            value = getattr(self, name)
+            if not value > 0:
+                raise ValueError(f"EstimatorConfig.{name} must be > 0, got {value}")
+        non_negative = (
+            "accel_manoeuvre_noise_gain",
+            "mag_noise_gauss",
+            "tilt_aid_extra_noise_m_s2",
+            "vel_process_noise_m_s2_sqrt_hz",
+        )
+        for name in non_negative:
+            value = getattr(self, name)
+            if not value >= 0:
+                raise ValueError(f"EstimatorConfig.{name} must be >= 0, got {value}")

@@ -1,0 +1,11 @@
+#!/usr/bin/env bash
+# Set up, then run every check CI runs: ruff (lint and format), mypy (strict) and the whole test suite.
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$here"
+bash tools/bootstrap.sh test
+py="$here/.venv/bin/python"
+echo "== ruff check"; "$py" -m ruff check .
+echo "== ruff format --check"; "$py" -m ruff format --check .
+echo "== mypy"; "$py" -m mypy
+echo "== pytest"; exec "$py" -m pytest "$@"
