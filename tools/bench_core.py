@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     frame = Frame.parse(args.frame)
     substeps = round(CONTROL_PERIOD_S / Plant(load_builtin_vehicle(frame)).substep_s)
     version = sys.version.split()[0]
-    print(f"flight core benchmark, frame {frame.value}, {args.seconds:g} s simulated per case, python {version}")
+    print(f"flight core benchmark, frame {frame.value}, {args.seconds:g} s simulated/case, python {version}")
     print(f"{'case':40s} {'median':>9s} {'p90':>9s} {'p99':>9s} {'target':>8s} {'median/target':>14s}")
     for geometric in (False, True):
         full, att, plant = run(frame, args.seconds, geometric)
