@@ -206,3 +206,49 @@ class GpsSample:
     epv_m: float
     fix_type: int
     satellites: int
+
+
+@dataclass(frozen=True, slots=True)
+class GroundTruth:
+    """The plant's true state as the simulator publishes it (HIL_STATE_QUATERNION content).
+
+    Attributes:
+        timestamp_us: simulated time [µs].
+        lat_deg: latitude [deg].
+        lon_deg: longitude [deg].
+        alt_amsl_m: altitude above mean sea level [m].
+        pos_enu_m: position relative to the simulator's home [m, ENU] (not on the wire; filled on the
+            plant side, and on the autopilot side from lat/lon/alt when an origin is known).
+        vel_enu_m_s: velocity [m/s, ENU].
+        q_enu_flu: attitude, body FLU → world ENU.
+        rate_flu_rad_s: body rates [rad/s, FLU].
+        accel_flu_m_s2: specific force [m/s², FLU].
+    """
+
+    timestamp_us: int
+    lat_deg: float
+    lon_deg: float
+    alt_amsl_m: float
+    pos_enu_m: Vec3
+    vel_enu_m_s: Vec3
+    q_enu_flu: Quat
+    rate_flu_rad_s: Vec3
+    accel_flu_m_s2: Vec3
+
+
+@dataclass(frozen=True, slots=True)
+class ActuatorOutputs:
+    """Normalised rotor commands as they travel to the plant (HIL_ACTUATOR_CONTROLS content).
+
+    Attributes:
+        timestamp_us: controller time of the command [µs].
+        rotor_norm: per-rotor ``ω/ω_max`` in [0, 1], **seed numbering** (the wire order is applied
+            only when packing).
+        armed: the controller is armed; when False the plant must stop the rotors.
+        lockstep: the controller waits for each sensor step (HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP).
+    """
+
+    timestamp_us: int
+    rotor_norm: tuple[float, float, float, float]
+    armed: bool
+    lockstep: bool
