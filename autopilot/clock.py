@@ -1,0 +1,189 @@
+"""The one clock abstraction: wall-clock real time, or lockstep simulated time.
+
+Control code asks a :class:`Clock` for ``now_us()`` and awaits ``sleep_until(t_us)``; it never reads
+``time`` itself, so the same loops run in both modes:
+
+* :class:`LockstepClock` — time is whatever the simulator last said (HIL_SENSOR ``time_usec``);
+  ``advance(t_us)`` wakes every sleeper whose deadline has been reached. No time passes unless the
+  simulator steps, which makes runs deterministic and as fast as the slower side.
+* :class:`WallClock` — ``CLOCK_MONOTONIC``. ``asyncio.sleep``/``call_at`` wake up to ~1 ms late on Linux
+  because epoll's timeout has millisecond resolution; a Linux ``timerfd`` armed at the absolute
+  deadline and registered with the event loop wakes within tens of µs. :class:`WallClock` uses one
+  when the platform has it and falls back to ``call_at`` otherwise (``precise`` tells which).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import ctypes
+import ctypes.util
+import heapq
+import itertools
+import os
+import time
+from typing import Protocol
+
+
+class Clock(Protocol):
+    """What the control loops need from time."""
+
+    def now_us(self) -> int:
+        """Current time [µs] on this clock's timeline."""
+        ...
+
+    async def sleep_until(self, deadline_us: int) -> None:
+        """Return once ``now_us() >= deadline_us``."""
+        ...
+
+
+class ClockResetError(Exception):
+    """Raised in sleepers when a lockstep timeline restarts (the simulator went back in time)."""
+
+
+class LockstepClock:
+    """Simulated time advanced by the simulator's sensor messages."""
+
+    __slots__ = ("_counter", "_now_us", "_sleepers", "started")
+
+    def __init__(self) -> None:
+        self._now_us = 0
+        self.started = False
+        self._sleepers: list[tuple[int, int, asyncio.Future[None]]] = []
+        self._counter = itertools.count()
+
+    def now_us(self) -> int:
+        """Latest simulated time [µs]."""
+        return self._now_us
+
+    def advance(self, t_us: int) -> None:
+        """Move time forward to ``t_us`` and wake due sleepers.
+
+        Raises:
+            ValueError: ``t_us`` is before the current time (use :meth:`reset` for a new timeline).
+        """
+        if self.started and t_us < self._now_us:
+            raise ValueError(f"lockstep time went backwards: {t_us} < {self._now_us}")
+        self._now_us = t_us
+        self.started = True
+        sleepers = self._sleepers
+        while sleepers and sleepers[0][0] <= t_us:
+            _, _, fut = heapq.heappop(sleepers)
+            if not fut.done():
+                fut.set_result(None)
+
+    def reset(self, t_us: int) -> None:
+        """Start a new timeline at ``t_us``; every sleeper gets :class:`ClockResetError`."""
+        self._now_us = t_us
+        self.started = True
+        for _, _, fut in self._sleepers:
+            if not fut.done():
+                fut.set_exception(ClockResetError(f"timeline restarted at {t_us} µs"))
+        self._sleepers.clear()
+
+    async def sleep_until(self, deadline_us: int) -> None:
+        """Wait until the simulator reaches ``deadline_us``."""
+        if self.started and deadline_us <= self._now_us:
+            return
+        fut: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        heapq.heappush(self._sleepers, (deadline_us, next(self._counter), fut))
+        await fut
+
+
+class _TimerSpec(ctypes.Structure):
+    _fields_ = (
+        ("interval_sec", ctypes.c_long),
+        ("interval_nsec", ctypes.c_long),
+        ("value_sec", ctypes.c_long),
+        ("value_nsec", ctypes.c_long),
+    )
+
+
+_CLOCK_MONOTONIC = 1
+_TFD_NONBLOCK = 0o4000
+_TFD_CLOEXEC = 0o2000000
+_TFD_TIMER_ABSTIME = 1
+
+
+def _load_timerfd() -> tuple[object, object] | None:
+    """``timerfd_create`` and ``timerfd_settime`` from libc, or None where unavailable."""
+    name = ctypes.util.find_library("c")
+    if name is None:
+        return None
+    try:
+        libc = ctypes.CDLL(name, use_errno=True)
+        create, settime = libc.timerfd_create, libc.timerfd_settime
+    except (OSError, AttributeError):
+        return None
+    create.argtypes = (ctypes.c_int, ctypes.c_int)
+    create.restype = ctypes.c_int
+    settime.argtypes = (ctypes.c_int, ctypes.c_int, ctypes.POINTER(_TimerSpec), ctypes.c_void_p)
+    settime.restype = ctypes.c_int
+    return create, settime
+
+
+class WallClock:
+    """``CLOCK_MONOTONIC`` with precise sleeping through a ``timerfd`` (Linux) registered with asyncio."""
+
+    __slots__ = ("_busy", "_fd", "_settime", "precise")
+
+    def __init__(self, *, use_timerfd: bool = True) -> None:
+        self._busy = False
+        self._fd = -1
+        self._settime: object = None
+        funcs = _load_timerfd() if use_timerfd else None
+        if funcs is not None:
+            create, settime = funcs
+            fd = create(_CLOCK_MONOTONIC, _TFD_NONBLOCK | _TFD_CLOEXEC)  # type: ignore[operator]
+            if fd >= 0:
+                self._fd = int(fd)
+                self._settime = settime
+        self.precise = self._fd >= 0
+
+    def now_us(self) -> int:
+        """Monotonic time [µs] (same origin as ``time.monotonic``)."""
+        return time.monotonic_ns() // 1000
+
+    def close(self) -> None:
+        """Release the timerfd."""
+        if self._fd >= 0:
+            os.close(self._fd)
+            self._fd = -1
+
+    async def sleep_until(self, deadline_us: int) -> None:
+        """Sleep until the monotonic clock reaches ``deadline_us``.
+
+        One timerfd serves one sleeper: the control loop. Other tasks that only need coarse timing
+        (watchdogs, telemetry) use ``asyncio.sleep``.
+
+        Raises:
+            RuntimeError: a second task sleeps on the same clock concurrently.
+        """
+        if deadline_us <= self.now_us():
+            return
+        loop = asyncio.get_running_loop()
+        if self._fd < 0:
+            await asyncio.sleep((deadline_us - self.now_us()) / 1e6)
+            return
+        if self._busy:
+            raise RuntimeError("WallClock.sleep_until is already in use by another task")
+        spec = _TimerSpec(0, 0, deadline_us // 1_000_000, (deadline_us % 1_000_000) * 1000)
+        if self._settime(self._fd, _TFD_TIMER_ABSTIME, ctypes.byref(spec), None) != 0:  # type: ignore[operator]
+            raise OSError(ctypes.get_errno(), "timerfd_settime failed")
+        fut: asyncio.Future[None] = loop.create_future()
+        fd = self._fd
+
+        def on_ready() -> None:
+            try:
+                os.read(fd, 8)
+            except BlockingIOError:
+                return  # spurious wake-up; keep waiting
+            if not fut.done():
+                fut.set_result(None)
+
+        self._busy = True
+        loop.add_reader(fd, on_ready)
+        try:
+            await fut
+        finally:
+            loop.remove_reader(fd)
+            self._busy = False

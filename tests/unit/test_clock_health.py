@@ -1,0 +1,88 @@
+"""The clock abstraction (lockstep and wall) and loop-health bookkeeping."""
+
+from __future__ import annotations
+
+import asyncio
+
+import pytest
+
+from autopilot.clock import ClockResetError, LockstepClock, WallClock
+from autopilot.health import LoopHealth
+
+
+async def test_lockstep_sleepers_wake_in_order_when_time_reaches_them() -> None:
+    clock = LockstepClock()
+    woke: list[int] = []
+
+    async def sleeper(t: int) -> None:
+        await clock.sleep_until(t)
+        woke.append(t)
+
+    tasks = [asyncio.create_task(sleeper(t)) for t in (8000, 4000, 12000)]
+    await asyncio.sleep(0)
+    clock.advance(4000)
+    await asyncio.sleep(0)
+    assert woke == [4000]
+    clock.advance(9000)
+    await asyncio.sleep(0)
+    assert woke == [4000, 8000]
+    clock.advance(12000)
+    await asyncio.gather(*tasks)
+    assert woke == [4000, 8000, 12000]
+
+
+async def test_lockstep_refuses_going_back_and_reset_fails_sleepers() -> None:
+    clock = LockstepClock()
+    clock.advance(5000)
+    with pytest.raises(ValueError, match="backwards"):
+        clock.advance(4000)
+    task = asyncio.create_task(clock.sleep_until(9000))
+    await asyncio.sleep(0)
+    clock.reset(0)
+    with pytest.raises(ClockResetError):
+        await task
+    assert clock.now_us() == 0
+
+
+async def test_wall_clock_sleeps_until_the_deadline() -> None:
+    clock = WallClock()
+    try:
+        for _ in range(20):
+            deadline = clock.now_us() + 2000
+            await clock.sleep_until(deadline)
+            assert clock.now_us() >= deadline
+    finally:
+        clock.close()
+
+
+async def test_wall_clock_single_sleeper() -> None:
+    clock = WallClock()
+    if not clock.precise:
+        pytest.skip("no timerfd on this platform")
+    try:
+        first = asyncio.create_task(clock.sleep_until(clock.now_us() + 50_000))
+        await asyncio.sleep(0)
+        with pytest.raises(RuntimeError, match="already in use"):
+            await clock.sleep_until(clock.now_us() + 10_000)
+        await first
+    finally:
+        clock.close()
+
+
+def test_loop_health_percentiles_overruns_and_stalls() -> None:
+    h = LoopHealth(4000)
+    t = 0
+    for i in range(1000):
+        late = 10 if i < 980 else 300
+        h.record(t, t + late)
+        t += 4000
+    h.record(t, t + 5000)  # one overrun (late > one period)
+    t += 100_000
+    h.record(t, t)  # after a gap of 25 periods: a stall
+    r = h.report()
+    assert r.ticks == 1002
+    assert r.late_p50_us == 10
+    assert r.late_p99_us == 300
+    assert r.late_max_us == 5000
+    assert r.overruns == 1
+    assert r.stalls == 1
