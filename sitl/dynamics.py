@@ -13,7 +13,8 @@ Options from the seed's "Limitations", each switched by the vehicle file (``[mod
 * ``motor_lag``: ``ω̇_i = (ω_cmd,i − ω_i)/T_m``, a first-order rotor-speed lag.
 * ``rotor_gyro``: ``τ_g = −J_r Ω_r ω × ẑ_b`` with ``Ω_r = −ω1 + ω2 − ω3 + ω4`` (rotors 1, 3 turn in the
   −z_b sense).
-* ``drag``: body-axis linear and quadratic drag on the air-relative velocity.
+* ``drag``: body-axis linear and quadratic drag on the air-relative velocity ``v`` (FLU),
+  ``F = −d ∘ v − c ∘ v |v|`` with per-axis coefficients ``d``, ``c`` and the air speed ``|v|``.
 * ``wind``: a steady wind ``wind_enu_m_s``; drag acts on ``v − wind``.
 * ``ground_contact``: the ground ``z = 0`` carries the vehicle. A vehicle whose thrust cannot lift it
   rests there level (its yaw kept), with zero velocity and rate: it neither sinks nor bounces.
@@ -152,9 +153,12 @@ def _make_derivative(vehicle: Vehicle) -> tuple[Derivative, Callable[[Sequence[f
             ub = r11 * ax_ + r21 * ay_ + r31 * az_  # Rᵀ v_rel: air-relative velocity in FLU
             vb = r12 * ax_ + r22 * ay_ + r32 * az_
             wb = r13 * ax_ + r23 * ay_ + r33 * az_
-            fdx = -dlx * ub - dqx * abs(ub) * ub
-            fdy = -dly * vb - dqy * abs(vb) * vb
-            fdz = -dlz * wb - dqz * abs(wb) * wb
+            # F = −d ∘ v − c ∘ v |v| (vehicle file): quadratic drag scales with the air speed |v|,
+            # not with each component's own |v_i|, so it is invariant under yaw when cx = cy
+            speed = math.sqrt(ub * ub + vb * vb + wb * wb)
+            fdx = -(dlx + dqx * speed) * ub
+            fdy = -(dly + dqy * speed) * vb
+            fdz = -(dlz + dqz * speed) * wb
         return (thrust, tx, ty, tz, fdx, fdy, fdz, r11, r12, r13, r21, r22, r23, r31, r32, r33, scale)
 
     def f(y: Sequence[float], cmd: Vec4) -> list[float]:
