@@ -141,6 +141,15 @@ PARAMS: tuple[ParamDef, ...] = (
     _f("ATT_ROLL_D", 18.0, 0.0, 100.0, "1/s", _ATT, "Roll-rate damping: rad/s^2 per rad/s of rate error."),
     _f("ATT_PITCH_D", 18.0, 0.0, 100.0, "1/s", _ATT, "Pitch-rate damping: rad/s^2 per rad/s of rate error."),
     _f("ATT_YAW_D", 7.0, 0.0, 100.0, "1/s", _ATT, "Yaw-rate damping: rad/s^2 per rad/s of rate error."),
+    _f(
+        "MC_YAWRATE_MAX",
+        90.0,
+        5.0,
+        720.0,
+        "deg/s",
+        _ATT,
+        "Largest yaw rate the yaw angle error may ask for: k_p e_psi is limited to k_d * this rate.",
+    ),
     _i("ATT_GYRO_FF", 1, 0, 1, "", _ATT, "1: add the gyroscopic term w x I w to the torque (seed step 15)."),
     _i(
         "ATT_LAW",

@@ -1,7 +1,9 @@
 """Inner loop: attitude laws producing total thrust and body torque (seed steps 13–16).
 
 * :class:`EulerAttitudePd` is the seed's eq. (29): PD on Euler-angle errors with body-rate damping,
-  the yaw error wrapped to (−π, π]; the commanded angular acceleration becomes torque through
+  the yaw error wrapped to (−π, π] and its proportional term limited to ``k_d · MC_YAWRATE_MAX`` (a yaw
+  rate request, as PX4 limits yaw rate), so a large heading change cannot take the thrust the
+  allocator needs for lift; the commanded angular acceleration becomes torque through
   eq. (30), optionally with the gyroscopic term ``ω × Iω`` added back as feed-forward (step 15).
   Total thrust is eq. (28), optionally tilt-compensated (step 13).
 * :class:`GeometricAttitude` is the SO(3) law of Lee, Leok and McClamroch (2010), the seed's
@@ -63,7 +65,12 @@ class EulerAttitudePd:
         # eq. (29); the yaw error is wrapped so a setpoint across ±π turns the short way (step 14)
         dp = kpx * (roll_d - roll) + kdx * (pd - p)
         dq = kpy * (pitch_d - pitch) + kdy * (qd - q)
-        dr = kpz * wrap_pi(yaw_d - yaw) + kdz * (rd - r)
+        # Limit the yaw rate the angle error asks for: k_p e + k_d (r_d − r) = k_d (k_p/k_d e + r_d − r)
+        yaw_term = kpz * wrap_pi(yaw_d - yaw)
+        if kdz > 0.0:
+            lim = kdz * g.yaw_rate_max_rad_s
+            yaw_term = min(lim, max(-lim, yaw_term))
+        dr = yaw_term + kdz * (rd - r)
         ixx, iyy, izz = self._inertia
         # eq. (30) τ = I ω̇_c, plus ω × Iω (eq. 17–19 solved for τ) when feed-forward is on
         tx, ty, tz = ixx * dp, iyy * dq, izz * dr
@@ -125,7 +132,11 @@ class GeometricAttitude:
         ixx, iyy, izz = self._inertia
         tx = ixx * (-krx * erx - kwx * ewx) + (izz - iyy) * q * r
         ty = iyy * (-kry * ery - kwy * ewy) + (ixx - izz) * p * r
-        tz = izz * (-krz * erz - kwz * ewz) + (iyy - ixx) * p * q
+        yaw_term = -krz * erz
+        if kwz > 0.0:  # the same yaw-rate limit as the Euler law
+            lim = kwz * g.yaw_rate_max_rad_s
+            yaw_term = min(lim, max(-lim, yaw_term))
+        tz = izz * (yaw_term - kwz * ewz) + (iyy - ixx) * p * q
         tax, tay, taz = sp.thrust_acc_enu_m_s2
         thrust = self._mass_kg * (tax * R[2] + tay * R[5] + taz * R[8])
         return WrenchSetpoint(state.timestamp_us, max(0.0, thrust), (tx, ty, tz))

@@ -69,6 +69,8 @@ class AttitudeGains:
         kd: Euler PD rate gains [1/s].
         geo_kr: geometric law rotation-error gains per body axis [1/s²].
         geo_kw: geometric law angular-velocity-error gains [1/s].
+        yaw_rate_max_rad_s: yaw rate the yaw error may request [rad/s]; bounds the yaw torque a large
+            heading change asks for, so yaw cannot starve lift in the allocator.
         gyro_feedforward: add ω × Iω (seed step 15).
         tilt_compensation: divide thrust by cφ cθ (seed step 13).
         geometric: use the SO(3) law instead of the Euler PD.
@@ -78,6 +80,7 @@ class AttitudeGains:
     kd: Vec3
     geo_kr: Vec3
     geo_kw: Vec3
+    yaw_rate_max_rad_s: float
     gyro_feedforward: bool
     tilt_compensation: bool
     geometric: bool
@@ -90,6 +93,7 @@ class AttitudeGains:
             kd=(p.get("ATT_ROLL_D"), p.get("ATT_PITCH_D"), p.get("ATT_YAW_D")),
             geo_kr=(p.get("GEO_KR_RP"), p.get("GEO_KR_RP"), p.get("GEO_KR_Y")),
             geo_kw=(p.get("GEO_KW_RP"), p.get("GEO_KW_RP"), p.get("GEO_KW_Y")),
+            yaw_rate_max_rad_s=math.radians(p.get("MC_YAWRATE_MAX")),
             gyro_feedforward=p.get_int("ATT_GYRO_FF") == 1,
             tilt_compensation=p.get_int("MPC_TILT_COMP") == 1,
             geometric=p.get_int("ATT_LAW") == 1,

@@ -33,6 +33,7 @@ from autopilot.estimation._kalman import FloatArray, UpdateResult, gated_update
 from autopilot.estimation.config import EstimatorConfig
 from autopilot.rotation import (
     QUAT_IDENTITY,
+    Mat3,
     Quat,
     Vec3,
     cross,
@@ -86,8 +87,18 @@ def align_triad(accel_flu_m_s2: Vec3, mag_flu_gauss: Vec3, mag_ref_enu_gauss: Ve
     t3 = cross(t1, t2)
     w1: Vec3 = (0.0, 0.0, 1.0)
     w3 = cross(w1, w2)
-    R = tuple(w1[i] * t1[j] + w2[i] * t2[j] + w3[i] * t3[j] for i in range(3) for j in range(3))
-    return matrix_to_quat(R)  # type: ignore[arg-type]
+    R: Mat3 = (
+        w1[0] * t1[0] + w2[0] * t2[0] + w3[0] * t3[0],
+        w1[0] * t1[1] + w2[0] * t2[1] + w3[0] * t3[1],
+        w1[0] * t1[2] + w2[0] * t2[2] + w3[0] * t3[2],
+        w1[1] * t1[0] + w2[1] * t2[0] + w3[1] * t3[0],
+        w1[1] * t1[1] + w2[1] * t2[1] + w3[1] * t3[1],
+        w1[1] * t1[2] + w2[1] * t2[2] + w3[1] * t3[2],
+        w1[2] * t1[0] + w2[2] * t2[0] + w3[2] * t3[0],
+        w1[2] * t1[1] + w2[2] * t2[1] + w3[2] * t3[1],
+        w1[2] * t1[2] + w2[2] * t2[2] + w3[2] * t3[2],
+    )
+    return matrix_to_quat(R)
 
 
 class AttitudeMekf:
@@ -101,6 +112,7 @@ class AttitudeMekf:
         "_F",
         "_H1",
         "_H3",
+        "_H3t",
         "_Q",
         "_R1",
         "_R3",
@@ -121,6 +133,7 @@ class AttitudeMekf:
         self._F: FloatArray = np.eye(6)
         self._Q: FloatArray = np.zeros((6, 6))
         self._H3: FloatArray = np.zeros((3, 6))
+        self._H3t: FloatArray = np.zeros((3, 6))
         self._H1: FloatArray = np.zeros((1, 6))
         self._R3: FloatArray = np.zeros((3, 3))
         self._R1: FloatArray = np.zeros((1, 1))
@@ -187,6 +200,42 @@ class AttitudeMekf:
             ]
         )
         self.initialised = True
+
+    def realign_tilt(self, accel_flu_m_s2: Vec3) -> bool:
+        """Reset roll/pitch so that "up" is along ``accel_flu_m_s2`` (the smallest rotation), and
+        widen the tilt covariance to ``init_tilt_std_rad``. Returns False for a zero vector."""
+        f = _unit(accel_flu_m_s2)
+        if f is None:
+            return False
+        h = self._up_in_body()
+        axis = cross(f, h)  # Exp(δ) turns f onto h, so that the new R̂ᵀẑ = Exp(−δ) h = f
+        s = math.sqrt(axis[0] ** 2 + axis[1] ** 2 + axis[2] ** 2)
+        c = f[0] * h[0] + f[1] * h[1] + f[2] * h[2]
+        angle = math.atan2(s, c)
+        if s > _SMALL_ANGLE_RAD:
+            k = math.sin(0.5 * angle) / s
+            self._q = quat_normalize(
+                quat_multiply(self._q, (math.cos(0.5 * angle), axis[0] * k, axis[1] * k, axis[2] * k))
+            )
+        self._widen(self._cfg.init_tilt_std_rad, vertical=False)
+        return True
+
+    def realign_heading(self, heading_error_rad: float) -> None:
+        """Turn the estimate by ``heading_error_rad`` about world z and widen the yaw covariance to
+        ``init_yaw_std_rad`` (magnetometer re-alignment)."""
+        self.rotate_about_world_z(heading_error_rad)
+        self._widen(self._cfg.init_yaw_std_rad, vertical=True)
+
+    def _widen(self, std_rad: float, *, vertical: bool) -> None:
+        """Add ``std_rad²`` of attitude variance about world z (``vertical``) or about the two
+        horizontal axes, expressed in the body frame with ``u = R̂ᵀẑ``: ``u uᵀ`` or ``I − u uᵀ``."""
+        u = np.array(self._up_in_body())
+        block = np.outer(u, u)
+        if not vertical:
+            block = np.eye(3) - block
+        P = self._kf.P.copy()
+        P[0:3, 0:3] += std_rad * std_rad * block
+        self._kf.P = P
 
     def rotate_about_world_z(self, angle_rad: float) -> None:
         """Turn the estimate by ``angle_rad`` about world z (a change of magnetic reference)."""
@@ -313,9 +362,9 @@ class AttitudeMekf:
             gate_sigma: innovation gate [σ].
         """
         f1, f2, f3 = mean_accel_flu_m_s2
-        skew = (0.0, -f3, f2, f3, 0.0, -f1, -f2, f1, 0.0)
-        Hs = mat_mul(quat_to_matrix(self._q), skew)  # type: ignore[arg-type]
-        H = self._H3
+        skew: Mat3 = (0.0, -f3, f2, f3, 0.0, -f1, -f2, f1, 0.0)
+        Hs = mat_mul(quat_to_matrix(self._q), skew)
+        H = self._H3t
         H[0, 0], H[0, 1], H[0, 2] = Hs[0], Hs[1], Hs[2]
         H[1, 0], H[1, 1], H[1, 2] = Hs[3], Hs[4], Hs[5]
         H[2, 0], H[2, 1], H[2, 2] = Hs[6], Hs[7], Hs[8]
@@ -324,8 +373,6 @@ class AttitudeMekf:
         R = self._R3
         R[0, 0] = R[1, 1] = R[2, 2] = sigma_m_s2 * sigma_m_s2
         result = gated_update(self._kf, z, H, R, gate_sigma)
-        # the gravity update leaves the diagonal of H zero; restore the pattern it relies on
-        H[0, 0] = H[1, 1] = H[2, 2] = 0.0
         if result.accepted:
             self._inject()
         return result

@@ -32,13 +32,18 @@ class EstimatorConfig:
             flight, per fused sample [rad] (covers sensor noise, vibration and hover wobble).
         accel_manoeuvre_noise_gain: extra direction σ per unit of manoeuvre ratio ``e/g`` [rad/rad],
             where ``e`` [m/s²] is the estimated non-gravitational acceleration (see ``accel_gate_m_s2``).
-        accel_gate_m_s2: no gravity update while the estimated kinematic acceleration magnitude
-            ``e = max(|R̂ f − g ẑ|, |a_gps|)`` exceeds this [m/s²].
+        accel_gate_m_s2: no gravity update while the manoeuvre estimate ``e = max(||f| − g|, |a_gps,h|)``
+            exceeds this [m/s²]; ``a_gps,h`` is the horizontal acceleration from the last tilt-aiding
+            window's GPS velocity change (ignored when older than two windows). Neither term depends on
+            the attitude estimate, so a tilt error cannot block its own correction.
         mag_noise_gauss: magnetometer white noise per axis [gauss]; the heading σ is this over the
             horizontal field strength.
         mag_heading_noise_min_rad: floor of the heading measurement σ [rad] (soft iron, model error).
         mag_strength_gate_frac: skip the heading update when ``|B|`` departs from the reference
             strength by more than this fraction (magnetic disturbance) [-].
+        accel_reset_timeout_us: after this long with every gravity update rejected by the gate [µs],
+            roll/pitch are re-aligned to the accelerometer (a gate must not lock an error in).
+        mag_reset_timeout_us: the same for heading updates: yaw is re-aligned to the magnetometer [µs].
         init_tilt_std_rad: 1σ of roll/pitch after the accelerometer alignment [rad].
         init_yaw_std_rad: 1σ of yaw after the magnetometer alignment [rad].
         init_gyro_bias_std_rad_s: 1σ of the unknown turn-on gyro bias [rad/s].
@@ -47,6 +52,8 @@ class EstimatorConfig:
         tilt_aid_window_s: span of the delta-velocity comparison (IMU vs. GPS) [s].
         tilt_aid_extra_noise_m_s2: σ added to the delta-velocity acceleration residual for timing
             misalignment and model error [m/s²].
+        tilt_aid_max_span_s: a window longer than this (a GPS gap) is dropped, not fused; the GPS
+            acceleration used by the manoeuvre gate also expires after this long [s].
 
     Position / velocity (state: pos ENU [m], vel ENU [m/s], accel bias along body z [m/s²], baro
     offset [m]):
@@ -63,8 +70,10 @@ class EstimatorConfig:
         gps_epv_floor_m: lower bound on the vertical GPS σ taken from the fix's ``epv`` [m].
         gps_vel_noise_m_s: GPS velocity σ per axis [m/s].
         gps_min_fix_type: fixes with a lower ``fix_type`` are ignored (3 = 3D).
-        gps_reset_timeout_us: after this long with every GPS position rejected [µs], the position is
-            reset to GPS (a lasting jump is a new truth, not an outlier).
+        gps_latency_max_s: a fix stamped earlier than this before the filter time is dropped as
+            stale; a younger one is propagated to the filter time with the IMU delta-velocity [s].
+        gps_reset_timeout_us: after this long with every GPS position (or every velocity) rejected
+            [µs], position and velocity are reset to GPS (a lasting jump is a new truth, not an outlier).
         init_vel_std_m_s: 1σ of the velocity at the GPS alignment [m/s].
         init_accel_bias_std_m_s2: 1σ of the unknown turn-on accel bias along body z [m/s²].
         init_baro_offset_std_m: 1σ of the baro offset at alignment [m].
@@ -91,12 +100,15 @@ class EstimatorConfig:
     mag_noise_gauss: float = 0.002
     mag_heading_noise_min_rad: float = 0.02
     mag_strength_gate_frac: float = 0.4
+    accel_reset_timeout_us: int = 3_000_000
+    mag_reset_timeout_us: int = 3_000_000
     init_tilt_std_rad: float = 0.05
     init_yaw_std_rad: float = 0.1
     init_gyro_bias_std_rad_s: float = 0.01
     # tilt aiding
     tilt_aid_window_s: float = 0.5
     tilt_aid_extra_noise_m_s2: float = 0.05
+    tilt_aid_max_span_s: float = 1.0
     # position / velocity
     accel_noise_density_m_s2_sqrt_hz: float = 2.0e-3
     vel_process_noise_m_s2_sqrt_hz: float = 0.05
@@ -108,6 +120,7 @@ class EstimatorConfig:
     gps_epv_floor_m: float = 0.2
     gps_vel_noise_m_s: float = 0.03
     gps_min_fix_type: int = 3
+    gps_latency_max_s: float = 0.5
     gps_reset_timeout_us: int = 5_000_000
     init_vel_std_m_s: float = 0.5
     init_accel_bias_std_m_s2: float = 0.2
@@ -131,10 +144,14 @@ class EstimatorConfig:
             "accel_gate_m_s2",
             "mag_heading_noise_min_rad",
             "mag_strength_gate_frac",
+            "accel_reset_timeout_us",
+            "mag_reset_timeout_us",
             "init_tilt_std_rad",
             "init_yaw_std_rad",
             "init_gyro_bias_std_rad_s",
             "tilt_aid_window_s",
+            "tilt_aid_max_span_s",
+            "gps_latency_max_s",
             "accel_noise_density_m_s2_sqrt_hz",
             "accel_bias_rw_m_s3_sqrt_hz",
             "accel_bias_limit_m_s2",
@@ -163,3 +180,5 @@ class EstimatorConfig:
             value = getattr(self, name)
             if not value >= 0:
                 raise ValueError(f"EstimatorConfig.{name} must be >= 0, got {value}")
+        if not self.tilt_aid_max_span_s >= self.tilt_aid_window_s:
+            raise ValueError("EstimatorConfig.tilt_aid_max_span_s must be >= tilt_aid_window_s")

@@ -45,7 +45,9 @@ class EstimatorStatus:
         accel_skipped_manoeuvre: gravity updates skipped because the vehicle was accelerating.
         mag_skipped_disturbed: heading updates skipped because ``|B|`` was implausible.
         gps_no_fix: fixes ignored for a ``fix_type`` below the minimum.
-        gps_resets: position resets to GPS after a lasting rejection.
+        gps_stale: fixes dropped for a timestamp older than ``gps_latency_max_s``.
+        accel_resets, mag_resets, gps_resets: re-alignments after a lasting rejection (roll/pitch to
+            the accelerometer, yaw to the magnetometer, position and velocity to GPS).
         imu_invalid, mag_invalid, baro_invalid, gps_invalid: samples refused for NaN/Inf (or, for
             the IMU, a timestamp that did not advance; for the baro, a pressure ≤ 0).
     """
@@ -88,6 +90,9 @@ class EstimatorStatus:
     accel_skipped_manoeuvre: int = 0
     mag_skipped_disturbed: int = 0
     gps_no_fix: int = 0
+    gps_stale: int = 0
+    accel_resets: int = 0
+    mag_resets: int = 0
     gps_resets: int = 0
     imu_invalid: int = 0
     mag_invalid: int = 0

@@ -1,0 +1,426 @@
+"""The flight-controller process: asyncio tasks around the pure flight core.
+
+One :class:`asyncio.TaskGroup` owns the named tasks:
+
+* ``control`` — the attitude loop, mixer and actuator output at ``LOOP_ATT_HZ``, and the position loop
+  every ``LOOP_ATT_HZ / LOOP_POS_HZ`` ticks. It sleeps on the injected :class:`~autopilot.clock.Clock`:
+  in lockstep the simulator's HIL_SENSOR time wakes it, in wall mode a timerfd does. Tick lateness goes
+  into :class:`~autopilot.health.LoopHealth`.
+* ``sim-heartbeat`` — a 1 Hz HEARTBEAT to the simulator (it serves whoever sends one).
+* ``sim-watchdog`` — wall-clock watchdog: simulated time stops when the simulator dies, so only the wall
+  clock can notice; reported within ``sim_timeout_s`` (+ one 20 ms check period).
+
+Sensor datagrams are handled in the datagram callback itself (decode → estimator → clock advance), so
+the estimator has the sample of time t before the control tick of time t runs. No threads.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import csv
+import json
+import logging
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import pymap3d
+from pymavlink.dialects.v20 import common as mavlink2
+
+from autopilot.airframe import Vehicle
+from autopilot.clock import ClockResetError, LockstepClock, WallClock
+from autopilot.commander import ScriptedCommander, ScriptItem
+from autopilot.control.cascade import Cascade, InvalidSetpointError
+from autopilot.estimation import Estimator
+from autopilot.health import LoopHealth
+from autopilot.mavlink.codec import MavlinkCodec
+from autopilot.mavlink.hil import (
+    HilDecodeError,
+    decode_hil_gps,
+    decode_hil_sensor,
+    decode_hil_state_quaternion,
+    encode_hil_actuator_controls,
+)
+from autopilot.messages import ActuatorOutputs, AttitudeSetpoint, GroundTruth, VehicleState
+from autopilot.params import ParamStore
+
+log = logging.getLogger("autopilot")
+
+_WATCHDOG_PERIOD_S = 0.02
+_DT_CLAMP = (0.2, 5.0)  # position-loop dt is clamped to this multiple range of its nominal period (PX4 style)
+
+
+@dataclass(frozen=True, slots=True)
+class AppConfig:
+    """Configuration of one flight-controller process.
+
+    Attributes:
+        vehicle: the shared vehicle description.
+        params: parameter values (the one table of :mod:`autopilot.params`).
+        instance: instance number N (system id 1+N).
+        sim_host: simulator address.
+        sim_port: simulator UDP port (4560+N by default).
+        lockstep: drive the loops from simulated time (True) or from the wall clock (False).
+        ground_truth: fly on HIL_STATE_QUATERNION instead of the estimator.
+        script: scripted setpoints, or None (stay disarmed).
+        duration_s: simulated seconds to run, then exit (None: until stopped).
+        log_dir: where flight.csv and summary.json go at exit (None: nowhere).
+        sim_timeout_s: wall time without simulator messages that counts as "simulator lost" [s].
+    """
+
+    vehicle: Vehicle
+    params: ParamStore
+    instance: int = 0
+    sim_host: str = "127.0.0.1"
+    sim_port: int = 4560
+    lockstep: bool = True
+    ground_truth: bool = False
+    script: tuple[ScriptItem, ...] | None = None
+    duration_s: float | None = None
+    log_dir: Path | None = None
+    sim_timeout_s: float = 0.15
+
+
+@dataclass(slots=True)
+class SimLinkCounters:
+    """Counters of the simulator link."""
+
+    sensor_messages: int = 0
+    gps_messages: int = 0
+    truth_messages: int = 0
+    rejected_messages: int = 0
+    time_restarts: int = 0
+    sim_losses: int = 0
+    actuator_messages: int = 0
+
+
+class _SimProtocol(asyncio.DatagramProtocol):
+    def __init__(self, app: FlightController) -> None:
+        self._app = app
+
+    def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
+        self._app.on_sim_datagram(data, addr)
+
+
+class FlightController:
+    """The autopilot process: estimator, cascade, clock and the simulator link."""
+
+    def __init__(self, config: AppConfig) -> None:
+        self.config = config
+        p = config.params
+        self.vehicle = config.vehicle
+        self.codec = MavlinkCodec(1 + config.instance, 1)
+        self.estimator = Estimator()
+        self.cascade = Cascade(config.vehicle, p)
+        self.clock: LockstepClock | WallClock = LockstepClock() if config.lockstep else WallClock()
+        self.att_hz = p.get_int("LOOP_ATT_HZ")
+        self.period_us = round(1e6 / self.att_hz)
+        self.pos_every = max(1, round(self.att_hz / p.get_int("LOOP_POS_HZ")))
+        self.health = LoopHealth(self.period_us)
+        self.counters = SimLinkCounters()
+        self.commander = ScriptedCommander(config.script) if config.script else None
+        self._transport: asyncio.DatagramTransport | None = None
+        self._sim_addr = (config.sim_host, config.sim_port)
+        self._first_sensor = asyncio.Event()
+        self._stop = asyncio.Event()
+        self._last_sim_wall_s: float | None = None
+        self._sim_lost = False
+        self._sensor_time_us = 0
+        self._t0_us: int | None = None
+        self._truth: GroundTruth | None = None
+        self._truth_origin: tuple[float, float, float] | None = None
+        self._att_sp: AttitudeSetpoint | None = None
+        self._last_pos_us: int | None = None
+        self._rows: list[tuple[float, ...]] = []
+        self.local_port: int | None = None
+        self.exit_reason = ""
+
+    # --- simulator link: receive ---------------------------------------------------------------
+
+    def on_sim_datagram(self, data: bytes, addr: tuple[str, int]) -> None:  # noqa: ARG002 - protocol signature
+        """Decode one datagram from the simulator and feed estimator and clock."""
+        self._last_sim_wall_s = time.monotonic()
+        if self._sim_lost:
+            self._sim_lost = False
+            log.warning("simulator is back")
+        for msg in self.codec.decode_datagram(data):
+            kind = msg.get_type()
+            try:
+                if kind == "HIL_SENSOR":
+                    self._on_sensor(msg)
+                elif kind == "HIL_GPS":
+                    self.counters.gps_messages += 1
+                    self.estimator.on_gps(decode_hil_gps(msg))
+                elif kind == "HIL_STATE_QUATERNION":
+                    self.counters.truth_messages += 1
+                    self._truth = decode_hil_state_quaternion(msg)
+            except HilDecodeError as exc:
+                self.counters.rejected_messages += 1
+                log.debug("rejected %s: %s", kind, exc)
+
+    def _on_sensor(self, msg: object) -> None:
+        if getattr(msg, "id", 0) != 0:
+            return  # only sensor instance 0 drives the clock (PX4 lockstep master)
+        imu, mag, baro = decode_hil_sensor(msg)
+        t_us = int(msg.time_usec)  # type: ignore[attr-defined]
+        self.counters.sensor_messages += 1
+        if self._t0_us is not None and t_us < self._sensor_time_us:
+            # the simulator restarted: new timeline, new estimate, fresh integrators
+            self.counters.time_restarts += 1
+            log.warning(
+                "simulator time restarted (%.3f s → %.3f s): resetting",
+                self._sensor_time_us / 1e6,
+                t_us / 1e6,
+            )
+            self.estimator.reset()
+            self.cascade.position.reset()
+            self._att_sp = None
+            self._t0_us = t_us
+            self._truth_origin = None
+            if isinstance(self.clock, LockstepClock):
+                self.clock.reset(t_us)
+        if imu is not None:
+            self.estimator.on_imu(imu)
+        if mag is not None:
+            self.estimator.on_mag(mag)
+        if baro is not None:
+            self.estimator.on_baro(baro)
+        self._sensor_time_us = t_us
+        if self._t0_us is None:
+            self._t0_us = t_us
+        if isinstance(self.clock, LockstepClock):
+            self.clock.advance(t_us)
+        self._first_sensor.set()
+
+    # --- simulator link: send ------------------------------------------------------------------
+
+    def _send(self, msg: object) -> None:
+        if self._transport is not None:
+            self._transport.sendto(self.codec.encode(msg), self._sim_addr)
+
+    def _send_actuators(self, rotor_norm: tuple[float, float, float, float], armed: bool) -> None:
+        out = ActuatorOutputs(self._sensor_time_us, rotor_norm, armed, self.config.lockstep)
+        self._send(encode_hil_actuator_controls(self.codec, self.vehicle.frame, out))
+        self.counters.actuator_messages += 1
+
+    # --- state ---------------------------------------------------------------------------------
+
+    def _truth_state(self) -> VehicleState | None:
+        truth = self._truth
+        if truth is None:
+            return None
+        if self._truth_origin is None:
+            self._truth_origin = (truth.lat_deg, truth.lon_deg, truth.alt_amsl_m)
+        e, n, u = pymap3d.geodetic2enu(truth.lat_deg, truth.lon_deg, truth.alt_amsl_m, *self._truth_origin)
+        return VehicleState(
+            truth.timestamp_us,
+            (float(e), float(n), float(u)),
+            truth.vel_enu_m_s,
+            truth.q_enu_flu,
+            truth.rate_flu_rad_s,
+        )
+
+    def _state(self) -> VehicleState | None:
+        if self.config.ground_truth:
+            return self._truth_state()
+        status = self.estimator.status()
+        if not (status.attitude_initialised and status.position_initialised):
+            return None
+        return self.estimator.state()
+
+    # --- control -------------------------------------------------------------------------------
+
+    def _tick(self, k: int, now_us: int) -> None:
+        t0 = self._t0_us or now_us
+        t_s = (now_us - t0) / 1e6
+        state = self._state()
+        sp = self.commander.setpoint(t_s, now_us) if self.commander is not None else None
+        armed = (
+            sp is not None and state is not None and self.commander is not None and self.commander.armed(t_s)
+        )
+        if not armed or state is None or sp is None:
+            self.cascade.position.reset()
+            self._att_sp = None
+            self._send_actuators((0.0, 0.0, 0.0, 0.0), armed=False)
+            return
+        try:
+            if self._att_sp is None or k % self.pos_every == 0:
+                nominal = self.pos_every * self.period_us / 1e6
+                dt = nominal if self._last_pos_us is None else (now_us - self._last_pos_us) / 1e6
+                dt = min(_DT_CLAMP[1] * nominal, max(_DT_CLAMP[0] * nominal, dt))
+                self._att_sp = self.cascade.update_position(sp, state, dt)
+                self._last_pos_us = now_us
+            cmd = self.cascade.update_attitude(self._att_sp, state)
+        except (InvalidSetpointError, ValueError) as exc:
+            log.error("control step refused: %s", exc)
+            self._send_actuators((0.0, 0.0, 0.0, 0.0), armed=False)
+            return
+        w_max = self.vehicle.rotor_speed_max_rad_s
+        s = cmd.speed_rad_s
+        self._send_actuators((s[0] / w_max, s[1] / w_max, s[2] / w_max, s[3] / w_max), armed=True)
+        if self.config.log_dir is not None:
+            self._log_row(now_us, state, sp.pos_enu_m or (math.nan, math.nan, math.nan))
+
+    def _log_row(self, now_us: int, state: VehicleState, sp_pos: tuple[float, float, float]) -> None:
+        truth = self._truth
+        tr = (
+            (truth.lat_deg, truth.lon_deg, truth.alt_amsl_m, *truth.q_enu_flu)
+            if truth is not None
+            else (math.nan,) * 7
+        )
+        self._rows.append((now_us, *state.pos_enu_m, *state.vel_enu_m_s, *state.q_enu_flu, *tr, *sp_pos))
+
+    async def _control_task(self) -> None:
+        await self._first_sensor.wait()
+        next_us = self.clock.now_us()
+        k = 0
+        end_us = None if self.config.duration_s is None else round(self.config.duration_s * 1e6)
+        while not self._stop.is_set():
+            try:
+                await self.clock.sleep_until(next_us)
+            except ClockResetError:
+                next_us = self.clock.now_us()
+                k = 0
+                continue
+            now_us = self.clock.now_us()
+            self.health.record(next_us, now_us)
+            self._tick(k, now_us)
+            k += 1
+            next_us += self.period_us
+            if now_us - next_us > self.period_us:  # missed whole periods: resynchronise, don't burst
+                next_us = now_us + self.period_us
+            if (
+                end_us is not None
+                and self._t0_us is not None
+                and self._sensor_time_us - self._t0_us >= end_us
+            ):
+                self.exit_reason = "duration reached"
+                self._stop.set()
+
+    async def _heartbeat_task(self) -> None:
+        while not self._stop.is_set():
+            self._send(
+                self.codec.mav.heartbeat_encode(
+                    mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_PX4, 0, 0, mavlink2.MAV_STATE_ACTIVE
+                )
+            )
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._stop.wait(), 1.0)
+
+    async def _watchdog_task(self) -> None:
+        while not self._stop.is_set():
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._stop.wait(), _WATCHDOG_PERIOD_S)
+            last = self._last_sim_wall_s
+            if last is None or self._sim_lost:
+                continue
+            silent = time.monotonic() - last
+            if silent > self.config.sim_timeout_s:
+                self._sim_lost = True
+                self.counters.sim_losses += 1
+                log.error("simulator lost: no message for %.0f ms of wall time", silent * 1000.0)
+
+    def stop(self) -> None:
+        """End the tasks (SIGINT/SIGTERM)."""
+        self.exit_reason = self.exit_reason or "stopped"
+        self._stop.set()
+        self._first_sensor.set()
+
+    async def run(self) -> None:
+        """Open the simulator link and run the tasks until stopped or the duration is reached."""
+        loop = asyncio.get_running_loop()
+        transport, _ = await loop.create_datagram_endpoint(
+            lambda: _SimProtocol(self), local_addr=("127.0.0.1", 0), family=2
+        )
+        self._transport = transport
+        self.local_port = int(transport.get_extra_info("sockname")[1])
+        log.info(
+            "simulator link 127.0.0.1:%d → %s:%d (%s clock, %d Hz attitude, %d Hz position)",
+            self.local_port,
+            *self._sim_addr,
+            "lockstep" if self.config.lockstep else "wall",
+            self.att_hz,
+            self.att_hz // self.pos_every,
+        )
+        try:
+            async with asyncio.TaskGroup() as tg:
+                tg.create_task(self._control_task(), name="control")
+                tg.create_task(self._heartbeat_task(), name="sim-heartbeat")
+                tg.create_task(self._watchdog_task(), name="sim-watchdog")
+        finally:
+            transport.close()
+            if isinstance(self.clock, WallClock):
+                self.clock.close()
+            self._write_outputs()
+
+    # --- outputs -------------------------------------------------------------------------------
+
+    def summary(self) -> dict[str, object]:
+        """Counters and health, as written to summary.json."""
+        return {
+            "exit_reason": self.exit_reason,
+            "sim_time_s": (self._sensor_time_us - (self._t0_us or 0)) / 1e6,
+            "loop_health": asdict(self.health.report()),
+            "sim_link": asdict(self.counters),
+            "codec": asdict(self.codec.stats),
+            "estimator_origin": self.estimator.origin_lla,
+            "ground_truth_mode": self.config.ground_truth,
+        }
+
+    def _write_outputs(self) -> None:
+        log_dir = self.config.log_dir
+        report = self.health.report()
+        log.info(
+            "exit (%s): %d ticks, lateness p50 %.0f µs p99 %.0f µs max %.0f µs, overruns %d; "
+            "datagrams %d, bad %d, simulator losses %d",
+            self.exit_reason or "?",
+            report.ticks,
+            report.late_p50_us,
+            report.late_p99_us,
+            report.late_max_us,
+            report.overruns,
+            self.codec.stats.datagrams_in,
+            self.codec.stats.bad_datagrams,
+            self.counters.sim_losses,
+        )
+        if log_dir is None:
+            return
+        log_dir.mkdir(parents=True, exist_ok=True)
+        (log_dir / "summary.json").write_text(json.dumps(self.summary(), indent=2) + "\n", encoding="utf-8")
+        rows = np.array(self._rows, dtype=float).reshape(-1, 21)
+        origin = self.estimator.origin_lla if not self.config.ground_truth else self._truth_origin
+        truth_enu = np.full((len(rows), 3), math.nan)
+        if origin is not None and len(rows):
+            e, n, u = pymap3d.geodetic2enu(rows[:, 11], rows[:, 12], rows[:, 13], *origin)
+            truth_enu = np.column_stack([e, n, u])
+        header = [
+            "time_us",
+            "x_enu_m",
+            "y_enu_m",
+            "z_enu_m",
+            "vx_enu_m_s",
+            "vy_enu_m_s",
+            "vz_enu_m_s",
+            "qw",
+            "qx",
+            "qy",
+            "qz",
+            "truth_x_enu_m",
+            "truth_y_enu_m",
+            "truth_z_enu_m",
+            "truth_qw",
+            "truth_qx",
+            "truth_qy",
+            "truth_qz",
+            "sp_x_enu_m",
+            "sp_y_enu_m",
+            "sp_z_enu_m",
+        ]
+        with (log_dir / "flight.csv").open("w", newline="", encoding="utf-8") as f:
+            writer = csv.writer(f)
+            writer.writerow(header)
+            for row, tru in zip(rows, truth_enu, strict=True):
+                writer.writerow([int(row[0]), *row[1:11], *tru, *row[14:18], *row[18:21]])

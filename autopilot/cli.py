@@ -1,0 +1,148 @@
+"""``autopilot``: the flight-controller process."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import logging
+import signal
+import sys
+import tomllib
+from pathlib import Path
+
+from autopilot.airframe import Frame, Vehicle, VehicleFileError, load_builtin_vehicle, load_vehicle
+from autopilot.app import AppConfig, FlightController
+from autopilot.commander import ScriptError, parse_script
+from autopilot.params import ParamError, ParamStore
+
+
+class CliError(ValueError):
+    """Bad command-line input; printed as one line, exit status 2."""
+
+
+def _host_port(text: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep or not host:
+        raise CliError(f"--sim {text!r}: expected HOST:PORT")
+    try:
+        value = int(port)
+    except ValueError:
+        raise CliError(f"--sim {text!r}: port must be an integer") from None
+    if not 0 < value < 65536:
+        raise CliError(f"--sim {text!r}: port out of range")
+    return host, value
+
+
+def load_params_file(path: Path) -> ParamStore:
+    """Parameters from a TOML file of ``NAME = value`` lines (validated against the table)."""
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise CliError(f"--params {path}: {exc}") from exc
+    store = ParamStore()
+    for name, value in data.items():
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise CliError(f"--params {path}: {name} must be a number")
+        try:
+            store.set(name, float(value))
+        except ParamError as exc:
+            raise CliError(f"--params {path}: {exc}") from exc
+    return store
+
+
+def vehicle_from_args(vehicle: str | None, frame: str) -> Vehicle:
+    """``--vehicle FILE`` wins over ``--frame``."""
+    try:
+        return load_vehicle(vehicle) if vehicle else load_builtin_vehicle(Frame.parse(frame))
+    except (VehicleFileError, ValueError) as exc:
+        raise CliError(str(exc)) from exc
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``autopilot`` argument parser."""
+    ap = argparse.ArgumentParser(
+        prog="autopilot", description="Quadcopter flight controller (PX4-style SITL client)."
+    )
+    ap.add_argument("--frame", choices=["x", "+"], default="x", help="built-in vehicle (default x)")
+    ap.add_argument("--vehicle", help="vehicle TOML file (overrides --frame)")
+    ap.add_argument(
+        "--instance", type=int, default=0, help="instance N: system id 1+N, simulator port 4560+N"
+    )
+    ap.add_argument("--sim", help="simulator HOST:PORT (default 127.0.0.1:4560+N)")
+    ap.add_argument("--params", type=Path, help="TOML file of parameter values")
+    ap.add_argument(
+        "--clock",
+        choices=["lockstep", "wall"],
+        default="lockstep",
+        help="lockstep: run on simulated time from HIL_SENSOR; wall: run on the wall clock",
+    )
+    ap.add_argument(
+        "--rate", type=int, choices=[250, 500, 1000], help="attitude loop rate [Hz] (LOOP_ATT_HZ)"
+    )
+    ap.add_argument(
+        "--ground-truth", action="store_true", help="fly on HIL_STATE_QUATERNION, not the estimator"
+    )
+    ap.add_argument("--script", help="setpoint script 'T:E,N,U[,YAW];...' (see autopilot.commander)")
+    ap.add_argument("--duration", type=float, help="simulated seconds to run, then exit")
+    ap.add_argument("--log-dir", type=Path, help="write flight.csv and summary.json here at exit")
+    ap.add_argument("-v", "--verbose", action="store_true")
+    return ap
+
+
+def config_from_args(args: argparse.Namespace) -> AppConfig:
+    """Validate the arguments into an :class:`AppConfig`."""
+    if args.instance < 0 or args.instance > 200:
+        raise CliError("--instance must be in 0..200")
+    params = load_params_file(args.params) if args.params else ParamStore()
+    if args.rate is not None:
+        params.set("LOOP_ATT_HZ", args.rate)
+    host, port = _host_port(args.sim) if args.sim else ("127.0.0.1", 4560 + args.instance)
+    try:
+        script = parse_script(args.script) if args.script else None
+    except ScriptError as exc:
+        raise CliError(f"--script: {exc}") from exc
+    if args.duration is not None and not args.duration > 0:
+        raise CliError("--duration must be > 0")
+    return AppConfig(
+        vehicle=vehicle_from_args(args.vehicle, args.frame),
+        params=params,
+        instance=args.instance,
+        sim_host=host,
+        sim_port=port,
+        lockstep=args.clock == "lockstep",
+        ground_truth=args.ground_truth,
+        script=script,
+        duration_s=args.duration,
+        log_dir=args.log_dir,
+    )
+
+
+async def _main_async(config: AppConfig) -> None:
+    app = FlightController(config)
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        with contextlib.suppress(NotImplementedError, RuntimeError):
+            loop.add_signal_handler(sig, app.stop)
+    await app.run()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``autopilot`` console script."""
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.INFO,
+        stream=sys.stderr,
+        format="autopilot: %(levelname)s %(message)s",
+    )
+    try:
+        config = config_from_args(args)
+    except CliError as exc:
+        print(f"autopilot: error: {exc}", file=sys.stderr)
+        return 2
+    asyncio.run(_main_async(config))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,88 @@
+"""A scripted setpoint sequence: the way to command the vehicle until the MAVLink ground interface exists.
+
+Script syntax (``--script``): items ``T:E,N,U[,YAW]`` separated by ``;``, where ``T`` is the simulated
+time [s] from which the item holds, ``E, N, U`` the position in metres east, north and up of the local
+origin, and ``YAW`` the heading in degrees in the ENU convention (0 = nose east, 90 = nose north;
+default 90). The vehicle is armed from the first item's time on; before it, it is disarmed.
+
+Example: ``0:0,0,10;20:0,10,10;40:0,10,10,180`` (climb to 10 m, go 10 m north, turn to face west).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from autopilot.messages import TrajectorySetpoint
+
+
+class ScriptError(ValueError):
+    """A script that cannot be parsed; the message says which item and why."""
+
+
+@dataclass(frozen=True, slots=True)
+class ScriptItem:
+    """One script item.
+
+    Attributes:
+        t_s: time from which it holds [s, simulated].
+        pos_enu_m: position [m, ENU].
+        yaw_rad: heading [rad, ENU].
+    """
+
+    t_s: float
+    pos_enu_m: tuple[float, float, float]
+    yaw_rad: float
+
+
+def parse_script(text: str) -> tuple[ScriptItem, ...]:
+    """Parse ``T:E,N,U[,YAW];…``; times must increase; every number finite."""
+    items: list[ScriptItem] = []
+    for index, raw in enumerate(part.strip() for part in text.split(";")):
+        if not raw:
+            continue
+        where = f"script item {index + 1} {raw!r}"
+        if ":" not in raw:
+            raise ScriptError(f"{where}: expected T:E,N,U[,YAW]")
+        t_text, rest = raw.split(":", 1)
+        try:
+            t_s = float(t_text)
+            values = [float(v) for v in rest.split(",")]
+        except ValueError as exc:
+            raise ScriptError(f"{where}: {exc}") from None
+        if len(values) not in (3, 4):
+            raise ScriptError(f"{where}: expected 3 or 4 numbers after ':'")
+        if not all(math.isfinite(v) for v in (t_s, *values)):
+            raise ScriptError(f"{where}: numbers must be finite")
+        if t_s < 0.0 or (items and t_s <= items[-1].t_s):
+            raise ScriptError(f"{where}: times must be >= 0 and increasing")
+        yaw_deg = values[3] if len(values) == 4 else 90.0
+        items.append(ScriptItem(t_s, (values[0], values[1], values[2]), math.radians(yaw_deg)))
+    if not items:
+        raise ScriptError("empty script")
+    return tuple(items)
+
+
+class ScriptedCommander:
+    """Setpoints from a parsed script, as a function of simulated time."""
+
+    __slots__ = ("_items",)
+
+    def __init__(self, items: tuple[ScriptItem, ...]) -> None:
+        self._items = items
+
+    def armed(self, t_s: float) -> bool:
+        """Armed from the first item's time on."""
+        return bool(self._items) and t_s >= self._items[0].t_s
+
+    def setpoint(self, t_s: float, timestamp_us: int) -> TrajectorySetpoint | None:
+        """The item in force at ``t_s`` (None before the first)."""
+        current = None
+        for item in self._items:
+            if item.t_s <= t_s:
+                current = item
+            else:
+                break
+        if current is None:
+            return None
+        return TrajectorySetpoint(timestamp_us, pos_enu_m=current.pos_enu_m, yaw_rad=current.yaw_rad)

@@ -1,0 +1,346 @@
+"""The SITL plant as a PX4-style simulator over UDP (``gcs-and-simulator-interfaces.md`` §2).
+
+The plant binds ``127.0.0.1:4560+N`` and serves whoever sends it a HEARTBEAT or HIL_ACTUATOR_CONTROLS.
+Each step of ``step_us`` simulated µs:
+
+1. send HIL_GPS when one is due, then HIL_SENSOR (id 0, simulated ``time_usec``), then
+   HIL_STATE_QUATERNION (ground truth);
+2. in lockstep (the controller's actuator messages carry the lockstep flag), wait for the controller's
+   HIL_ACTUATOR_CONTROLS answering this step (``time_usec`` ≥ the step's time), at most
+   ``actuator_timeout_s`` of wall time;
+3. hold the actuators and integrate the plant to ``t + step``; with ``speed_factor`` F > 0 the loop is
+   paced at F × real time against the wall clock.
+
+A controller that stays silent for ``actuator_timeout_s`` of wall time is reported on stderr and its
+rotors are stopped; the plant then keeps stepping in real time and picks the controller up again as
+soon as it answers. Undecodable datagrams are counted and dropped.
+
+Frames: the plant is ENU/FLU inside; NED/FRD exists only in the packed messages (via
+:mod:`autopilot.mavlink.hil`).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+import signal
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pymap3d
+from pymavlink.dialects.v20 import common as mavlink2
+
+from autopilot.airframe import Vehicle
+from autopilot.clock import WallClock
+from autopilot.mavlink.codec import MavlinkCodec, MAVLinkMessage
+from autopilot.mavlink.hil import (
+    decode_hil_actuator_controls,
+    encode_hil_gps,
+    encode_hil_sensor,
+    encode_hil_state_quaternion,
+)
+from autopilot.messages import ActuatorOutputs, GroundTruth
+from sitl.dynamics import Plant, PlantState
+from sitl.sensors import Home, SensorNoise, SensorSuite
+
+log = logging.getLogger("sitl.plant")
+
+PLANT_SYSTEM_ID = 1
+PLANT_COMPONENT_ID = 200  # what Gazebo-classic uses for the simulator
+
+
+@dataclass(frozen=True, slots=True)
+class PlantConfig:
+    """Everything the plant process needs.
+
+    Attributes:
+        vehicle: the shared vehicle description.
+        home: geodetic origin of the plant's ENU frame.
+        noise: sensor noise (``SensorNoise.IDEAL`` for ideal sensors).
+        seed: seed of every random stream.
+        host: address to bind.
+        port: UDP port to bind (0: any free port; the bound port is printed).
+        step_us: simulated time per lockstep step [µs] (250 Hz default).
+        speed_factor: 0 = as fast as the controller answers; F > 0 = F × real time.
+        actuator_timeout_s: wall time without actuator messages before the rotors are stopped [s].
+        duration_s: simulated seconds to run, then exit (None: until stopped).
+        truth_log: CSV file for the ground-truth trajectory (None: no log).
+        summary_json: JSON file for the run's counters at exit (None: none).
+    """
+
+    vehicle: Vehicle
+    home: Home
+    noise: SensorNoise
+    seed: int = 0
+    host: str = "127.0.0.1"
+    port: int = 4560
+    step_us: int = 4000
+    speed_factor: float = 0.0
+    actuator_timeout_s: float = 0.5
+    duration_s: float | None = None
+    truth_log: Path | None = None
+    summary_json: Path | None = None
+
+
+@dataclass(slots=True)
+class PlantCounters:
+    """What the plant counted (published in the summary)."""
+
+    steps: int = 0
+    actuator_messages: int = 0
+    lockstep_timeouts: int = 0
+    controller_losses: int = 0
+    stale_actuators: int = 0
+
+
+class _Protocol(asyncio.DatagramProtocol):
+    def __init__(self, server: PlantServer) -> None:
+        self._server = server
+
+    def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
+        self._server.on_datagram(data, addr)
+
+
+@dataclass(slots=True)
+class _Link:
+    transport: asyncio.DatagramTransport | None = None
+    peer: tuple[str, int] | None = None
+    last_actuator: ActuatorOutputs | None = None
+    last_actuator_wall_s: float = 0.0
+    answered: asyncio.Event = field(default_factory=asyncio.Event)
+    waiting_for_us: int = -1
+
+
+class PlantServer:
+    """One plant instance serving one controller over UDP."""
+
+    def __init__(self, config: PlantConfig) -> None:
+        self.config = config
+        self.plant = Plant(config.vehicle)
+        self.sensors = SensorSuite(config.home, config.noise, config.seed)
+        self.codec = MavlinkCodec(PLANT_SYSTEM_ID, PLANT_COMPONENT_ID)
+        self.counters = PlantCounters()
+        self.state: PlantState = self.plant.initial_state()
+        self._link = _Link()
+        self._peer_known = asyncio.Event()
+        self._truth_rows: list[str] = []
+        self._stopping = False
+        self.bound_port: int | None = None
+
+    # --- receive ---------------------------------------------------------------------------------
+
+    def on_datagram(self, data: bytes, addr: tuple[str, int]) -> None:
+        """Decode one datagram; remember the sender as the controller; note actuator answers."""
+        for msg in self.codec.decode_datagram(data):
+            kind = msg.get_type()
+            if kind == "HIL_ACTUATOR_CONTROLS":
+                self._on_actuators(msg, addr)
+            elif kind == "HEARTBEAT":
+                self._set_peer(addr)
+            elif kind == "COMMAND_LONG" and msg.command == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL:
+                # PX4 asks for HIL_STATE_QUATERNION; it is sent every step anyway
+                self._send(
+                    self.codec.mav.command_ack_encode(
+                        msg.command,
+                        mavlink2.MAV_RESULT_ACCEPTED,
+                        0,
+                        0,
+                        msg.get_srcSystem(),
+                        msg.get_srcComponent(),
+                    ),
+                    addr,
+                )
+
+    def _set_peer(self, addr: tuple[str, int]) -> None:
+        if self._link.peer != addr:
+            log.info("controller at %s:%d", *addr)
+            self._link.peer = addr
+        self._peer_known.set()
+
+    def _on_actuators(self, msg: MAVLinkMessage, addr: tuple[str, int]) -> None:
+        self._set_peer(addr)
+        out = decode_hil_actuator_controls(self.config.vehicle.frame, msg)
+        link = self._link
+        silent = link.last_actuator is None or (
+            time.monotonic() - link.last_actuator_wall_s > self.config.actuator_timeout_s
+        )
+        if silent and self.counters.actuator_messages:
+            log.warning("controller is back (actuator message at t=%.3f s)", out.timestamp_us / 1e6)
+        self.counters.actuator_messages += 1
+        link.last_actuator = out
+        link.last_actuator_wall_s = time.monotonic()
+        if out.timestamp_us >= link.waiting_for_us:
+            link.answered.set()
+        else:
+            self.counters.stale_actuators += 1
+
+    def _send(self, msg: MAVLinkMessage, addr: tuple[str, int] | None = None) -> None:
+        target = addr or self._link.peer
+        transport = self._link.transport
+        if target is None or transport is None:
+            return
+        transport.sendto(self.codec.encode(msg), target)
+
+    # --- the loop --------------------------------------------------------------------------------
+
+    def _truth(self, state: PlantState) -> GroundTruth:
+        home = self.config.home
+        lat, lon, alt = pymap3d.enu2geodetic(*state.pos_enu_m, home.lat_deg, home.lon_deg, home.alt_amsl_m)
+        return GroundTruth(
+            timestamp_us=state.time_us,
+            lat_deg=float(lat),
+            lon_deg=float(lon),
+            alt_amsl_m=float(alt),
+            pos_enu_m=state.pos_enu_m,
+            vel_enu_m_s=state.vel_enu_m_s,
+            q_enu_flu=state.q_enu_flu,
+            rate_flu_rad_s=state.rate_flu_rad_s,
+            accel_flu_m_s2=state.specific_force_flu_m_s2,
+        )
+
+    def _publish(self, state: PlantState) -> None:
+        readings = self.sensors.sample(state)
+        if readings.gps is not None:
+            self._send(encode_hil_gps(self.codec, readings.gps))
+        self._send(encode_hil_sensor(self.codec, readings.imu, readings.mag, readings.baro))
+        self._send(encode_hil_state_quaternion(self.codec, self._truth(state)))
+
+    def _rotor_command(self) -> tuple[float, float, float, float]:
+        out = self._link.last_actuator
+        if out is None or not out.armed:
+            return (0.0, 0.0, 0.0, 0.0)
+        w_max = self.config.vehicle.rotor_speed_max_rad_s
+        n = out.rotor_norm
+        return (n[0] * w_max, n[1] * w_max, n[2] * w_max, n[3] * w_max)
+
+    async def serve(self, ready: asyncio.Event | None = None) -> None:
+        """Bind, wait for a controller, then step until ``duration_s`` or :meth:`stop`."""
+        cfg = self.config
+        loop = asyncio.get_running_loop()
+        transport, _ = await loop.create_datagram_endpoint(
+            lambda: _Protocol(self), local_addr=(cfg.host, cfg.port)
+        )
+        self._link.transport = transport
+        self.bound_port = int(transport.get_extra_info("sockname")[1])
+        if ready is not None:
+            ready.set()
+        wall = WallClock()
+        try:
+            await self._peer_known.wait()
+            await self._run(wall)
+        finally:
+            wall.close()
+            transport.close()
+            self._write_outputs()
+
+    def stop(self) -> None:
+        """Ask the loop to end after the current step."""
+        self._stopping = True
+        self._peer_known.set()
+        self._link.answered.set()
+
+    async def _run(self, wall: WallClock) -> None:
+        cfg = self.config
+        link = self._link
+        step_s = cfg.step_us / 1e6
+        end_us = None if cfg.duration_s is None else round(cfg.duration_s * 1e6)
+        controller_present = True
+        pace_origin_wall_us = wall.now_us()
+        pace_origin_sim_us = self.state.time_us
+        while not self._stopping and (end_us is None or self.state.time_us < end_us):
+            state = self.state
+            link.answered.clear()
+            link.waiting_for_us = state.time_us
+            self._publish(state)
+            lockstep = link.last_actuator is None or link.last_actuator.lockstep
+            if lockstep and controller_present:
+                try:
+                    await asyncio.wait_for(link.answered.wait(), cfg.actuator_timeout_s)
+                except TimeoutError:
+                    self.counters.lockstep_timeouts += 1
+                    self.counters.controller_losses += 1
+                    controller_present = False
+                    log.warning(
+                        "no actuator message for %.1f s of wall time: rotors stopped (t=%.3f s)",
+                        cfg.actuator_timeout_s,
+                        state.time_us / 1e6,
+                    )
+                    link.last_actuator = None
+                    pace_origin_wall_us, pace_origin_sim_us = wall.now_us(), state.time_us
+            elif not controller_present and link.last_actuator is not None:
+                controller_present = True  # it answered again: back to lockstep
+                pace_origin_wall_us, pace_origin_sim_us = wall.now_us(), state.time_us
+            self.state = self.plant.advance(state, self._rotor_command(), step_s)
+            self.counters.steps += 1
+            if cfg.truth_log is not None:
+                s = self.state
+                self._truth_rows.append(
+                    ",".join(
+                        repr(v)
+                        for v in (s.time_us, *s.pos_enu_m, *s.vel_enu_m_s, *s.q_enu_flu, *s.rate_flu_rad_s)
+                    )
+                )
+            # pacing: real time while no lockstep controller is present, F × real time when asked
+            factor = (
+                cfg.speed_factor
+                if cfg.speed_factor > 0.0
+                else (0.0 if controller_present and lockstep else 1.0)
+            )
+            if factor > 0.0:
+                due = pace_origin_wall_us + round((self.state.time_us - pace_origin_sim_us) / factor)
+                await wall.sleep_until(due)
+            else:
+                await asyncio.sleep(0)  # let the receive callbacks run between steps
+
+    def _write_outputs(self) -> None:
+        cfg = self.config
+        if cfg.truth_log is not None:
+            header = ",".join(
+                ("time_us", "x_enu_m", "y_enu_m", "z_enu_m", "vx_enu_m_s", "vy_enu_m_s", "vz_enu_m_s")
+                + ("qw", "qx", "qy", "qz", "p_rad_s", "q_rad_s", "r_rad_s")
+            )
+            cfg.truth_log.write_text(header + "\n" + "\n".join(self._truth_rows) + "\n", encoding="utf-8")
+        if cfg.summary_json is not None:
+            stats = self.codec.stats
+            summary = {
+                "steps": self.counters.steps,
+                "sim_time_s": self.state.time_us / 1e6,
+                "actuator_messages": self.counters.actuator_messages,
+                "lockstep_timeouts": self.counters.lockstep_timeouts,
+                "controller_losses": self.counters.controller_losses,
+                "stale_actuators": self.counters.stale_actuators,
+                "datagrams_in": stats.datagrams_in,
+                "bad_datagrams": stats.bad_datagrams,
+                "bad_frames": stats.bad_frames,
+                "final_pos_enu_m": list(self.state.pos_enu_m),
+            }
+            cfg.summary_json.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+        stats = self.codec.stats
+        log.info(
+            "stopped at t=%.3f s after %d steps; datagrams in %d, bad %d",
+            self.state.time_us / 1e6,
+            self.counters.steps,
+            stats.datagrams_in,
+            stats.bad_datagrams,
+        )
+
+
+async def run_plant(config: PlantConfig) -> None:
+    """Serve until the duration ends or SIGINT/SIGTERM arrive; print the bound endpoint on stdout."""
+    server = PlantServer(config)
+    ready = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        with contextlib.suppress(NotImplementedError, RuntimeError):
+            loop.add_signal_handler(sig, server.stop)
+    task = asyncio.create_task(server.serve(ready), name="plant")
+    ready_wait = asyncio.create_task(ready.wait())
+    done, _ = await asyncio.wait({task, ready_wait}, return_when=asyncio.FIRST_COMPLETED)
+    if ready_wait in done:
+        print(f"plant listening on {config.host}:{server.bound_port}", flush=True)
+    else:
+        ready_wait.cancel()
+    await task

@@ -1,0 +1,198 @@
+"""``sitl``: the plant process (``sitl plant``) and both processes together (``sitl run``)."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import logging
+import os
+import signal
+import sys
+from pathlib import Path
+
+from autopilot.airframe import Frame, VehicleFileError, load_builtin_vehicle, load_vehicle
+from sitl.bridge import PlantConfig, run_plant
+from sitl.sensors import DEFAULT_HOME, Home, SensorNoise
+
+
+class CliError(ValueError):
+    """Bad command-line input; printed as one line, exit status 2."""
+
+
+def _home(text: str | None) -> Home:
+    if text is None:
+        return DEFAULT_HOME
+    try:
+        lat, lon, alt = (float(v) for v in text.split(","))
+        return Home(lat, lon, alt)
+    except ValueError as exc:
+        raise CliError(f"--home {text!r}: expected LAT,LON,ALT in range ({exc})") from None
+
+
+def _add_common(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--frame", choices=["x", "+"], default="x", help="built-in vehicle (default x)")
+    ap.add_argument("--vehicle", help="vehicle TOML file (overrides --frame)")
+    ap.add_argument("--instance", type=int, default=0, help="instance N (plant port 4560+N)")
+    ap.add_argument("--home", help="LAT,LON,ALT of the local origin (default PX4's Zurich home)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of all sensor noise (bit-for-bit reproducible)")
+    ap.add_argument(
+        "--speed-factor",
+        type=float,
+        default=0.0,
+        help="1 = real time, 0 = as fast as the controller answers (lockstep)",
+    )
+    ap.add_argument("--no-noise", action="store_true", help="ideal sensors")
+    ap.add_argument("--duration", type=float, help="simulated seconds, then exit")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``sitl`` argument parser."""
+    ap = argparse.ArgumentParser(prog="sitl", description="SITL plant for the quadcopter autopilot.")
+    sub = ap.add_subparsers(dest="command", required=True)
+    plant = sub.add_parser("plant", help="run the plant process (PX4 simulator protocol over UDP)")
+    _add_common(plant)
+    plant.add_argument("--port", type=int, help="UDP port to bind on 127.0.0.1 (default 4560+N; 0 = any)")
+    plant.add_argument("--step-us", type=int, default=4000, help="lockstep step [µs] (default 4000 = 250 Hz)")
+    plant.add_argument("--truth-log", type=Path, help="CSV of the ground-truth trajectory, written at exit")
+    plant.add_argument("--summary-json", type=Path, help="JSON of the plant's counters, written at exit")
+    run = sub.add_parser("run", help="start the plant and the autopilot together")
+    _add_common(run)
+    run.add_argument("--script", help="setpoint script for the autopilot (see autopilot --help)")
+    run.add_argument("--log-dir", type=Path, help="folder for logs (default logs/run-<pid>)")
+    run.add_argument(
+        "--autopilot-arg", action="append", default=[], help="extra argument passed to autopilot"
+    )
+    return ap
+
+
+def plant_config(args: argparse.Namespace) -> PlantConfig:
+    """Validate ``sitl plant`` arguments."""
+    try:
+        vehicle = (
+            load_vehicle(args.vehicle) if args.vehicle else load_builtin_vehicle(Frame.parse(args.frame))
+        )
+    except (VehicleFileError, ValueError) as exc:
+        raise CliError(str(exc)) from exc
+    if args.instance < 0 or args.instance > 200:
+        raise CliError("--instance must be in 0..200")
+    if not args.speed_factor >= 0.0:
+        raise CliError("--speed-factor must be >= 0")
+    if args.step_us < 500 or args.step_us > 20000:
+        raise CliError("--step-us must be in 500..20000")
+    port = args.port if args.port is not None else 4560 + args.instance
+    if not 0 <= port < 65536:
+        raise CliError("--port out of range")
+    noise = SensorNoise.ideal() if args.no_noise else SensorNoise()
+    return PlantConfig(
+        vehicle=vehicle,
+        home=_home(args.home),
+        noise=noise,
+        seed=args.seed,
+        port=port,
+        step_us=args.step_us,
+        speed_factor=args.speed_factor,
+        duration_s=args.duration,
+        truth_log=args.truth_log,
+        summary_json=args.summary_json,
+    )
+
+
+async def _forward(stream: asyncio.StreamReader, prefix: str) -> None:
+    while line := await stream.readline():
+        sys.stderr.write(f"[{prefix}] {line.decode(errors='replace')}")
+
+
+async def _run_both(args: argparse.Namespace) -> int:
+    """Start plant then autopilot as child processes; stop both on Ctrl-C/SIGTERM or at the end."""
+    log_dir: Path = args.log_dir or Path("logs") / f"run-{os.getpid()}"
+    log_dir.mkdir(parents=True, exist_ok=True)
+    common = ["--frame", args.frame] + (["--vehicle", args.vehicle] if args.vehicle else [])
+    common += ["--instance", str(args.instance)]
+    plant_cmd = [
+        sys.executable,
+        "-m",
+        "sitl.cli",
+        "plant",
+        *common,
+        "--port",
+        "0",
+        "--seed",
+        str(args.seed),
+        "--speed-factor",
+        str(args.speed_factor),
+        "--truth-log",
+        str(log_dir / "truth.csv"),
+        "--summary-json",
+        str(log_dir / "plant.json"),
+    ]
+    if args.home:
+        plant_cmd += ["--home", args.home]
+    if args.no_noise:
+        plant_cmd.append("--no-noise")
+    if args.duration:
+        plant_cmd += ["--duration", str(args.duration + 1.0)]  # the plant outlives the controller's duration
+    plant = await asyncio.create_subprocess_exec(
+        *plant_cmd, stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE
+    )
+    assert plant.stdout is not None
+    assert plant.stderr is not None
+    first = (await plant.stdout.readline()).decode().strip()
+    if not first.startswith("plant listening on "):
+        await plant.wait()
+        sys.stderr.write((await plant.stderr.read()).decode())
+        return 2
+    endpoint = first.removeprefix("plant listening on ")
+    print(f"plant: {endpoint}   logs: {log_dir}", flush=True)
+    ap_cmd = [sys.executable, "-m", "autopilot.cli", *common, "--sim", endpoint, "--log-dir", str(log_dir)]
+    if args.script:
+        ap_cmd += ["--script", args.script]
+    if args.duration:
+        ap_cmd += ["--duration", str(args.duration)]
+    ap_cmd += args.autopilot_arg
+    autopilot = await asyncio.create_subprocess_exec(*ap_cmd, stderr=asyncio.subprocess.PIPE)
+    assert autopilot.stderr is not None
+    forwards = [
+        asyncio.create_task(_forward(plant.stderr, "plant")),
+        asyncio.create_task(_forward(autopilot.stderr, "autopilot")),
+    ]
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        with contextlib.suppress(NotImplementedError, RuntimeError):
+            loop.add_signal_handler(sig, stop.set)
+    waiter = asyncio.create_task(autopilot.wait())
+    stopper = asyncio.create_task(stop.wait())
+    await asyncio.wait({waiter, stopper}, return_when=asyncio.FIRST_COMPLETED)
+    for proc in (autopilot, plant):
+        if proc.returncode is None:
+            with contextlib.suppress(ProcessLookupError):
+                proc.send_signal(signal.SIGTERM)
+    for proc in (autopilot, plant):
+        try:
+            await asyncio.wait_for(proc.wait(), 10.0)
+        except TimeoutError:
+            proc.kill()
+            await proc.wait()
+    stopper.cancel()
+    await asyncio.gather(*forwards, return_exceptions=True)
+    print(f"done; logs in {log_dir}", flush=True)
+    return autopilot.returncode or 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``sitl`` console script."""
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="plant: %(levelname)s %(message)s")
+    try:
+        if args.command == "plant":
+            asyncio.run(run_plant(plant_config(args)))
+            return 0
+        return asyncio.run(_run_both(args))
+    except CliError as exc:
+        print(f"sitl: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
