@@ -234,7 +234,7 @@ class FlightController:
     # --- control -------------------------------------------------------------------------------
 
     def _tick(self, k: int, now_us: int) -> None:
-        t0 = self._t0_us or now_us
+        t0 = self._t0_us if self._t0_us is not None else now_us
         t_s = (now_us - t0) / 1e6
         state = self._state()
         sp = self.commander.setpoint(t_s, now_us) if self.commander is not None else None
