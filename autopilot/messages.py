@@ -123,14 +123,13 @@ class RotorCommand:
         timestamp_us: sample time [µs].
         thrust_n: per-rotor thrust F_i after limits [N].
         speed_rad_s: per-rotor speed ω_i = √(F_i/kf) (seed eq. 37) [rad/s].
-        achieved: the wrench these thrusts actually produce (differs from the demand when saturated).
-        saturated: some rotor hit 0 or F_max, or a channel was reduced.
+        saturated: some rotor hit 0 or F_max, or a channel was reduced. The wrench actually delivered
+            is ``Allocator.wrench_of(thrust_n)`` (derived, so not stored).
     """
 
     timestamp_us: int
     thrust_n: tuple[float, float, float, float]
     speed_rad_s: tuple[float, float, float, float]
-    achieved: WrenchSetpoint
     saturated: bool
 
 

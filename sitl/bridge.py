@@ -299,8 +299,22 @@ class PlantServer:
         cfg = self.config
         if cfg.truth_log is not None:
             header = ",".join(
-                ("time_us", "x_enu_m", "y_enu_m", "z_enu_m", "vx_enu_m_s", "vy_enu_m_s", "vz_enu_m_s")
-                + ("qw", "qx", "qy", "qz", "p_rad_s", "q_rad_s", "r_rad_s")
+                (
+                    "time_us",
+                    "x_enu_m",
+                    "y_enu_m",
+                    "z_enu_m",
+                    "vx_enu_m_s",
+                    "vy_enu_m_s",
+                    "vz_enu_m_s",
+                    "qw",
+                    "qx",
+                    "qy",
+                    "qz",
+                    "p_rad_s",
+                    "q_rad_s",
+                    "r_rad_s",
+                )
             )
             cfg.truth_log.write_text(header + "\n" + "\n".join(self._truth_rows) + "\n", encoding="utf-8")
         if cfg.summary_json is not None:

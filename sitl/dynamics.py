@@ -24,18 +24,25 @@ Integration is classic fixed-step RK4 (sub-step ``substep_s``, default 1 ms) wit
 renormalised after each sub-step. Rotor commands are held constant over a call to
 :meth:`Plant.advance` (zero-order hold, as from a digital controller).
 
-State is flattened to tuples of floats and the derivative is a closure over constants: a plant step
-runs ~16 derivative evaluations per 4 ms control period, so numpy's per-call overhead would dominate.
+The kernel (derivative, RK4 loop, ground projection) is scalar code over float64 arrays compiled with
+numba: a 4 ms control period is 16 derivative evaluations, which interpreted Python cannot do within the
+80 µs budget on the target machine (~170 µs measured), while the compiled kernel takes a few µs.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
 
 from autopilot.airframe import STANDARD_GRAVITY_M_S2, Vehicle
 from autopilot.rotation import QUAT_IDENTITY, Quat, Vec3, euler_to_quat, quat_to_euler
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 
 Vec4 = tuple[float, float, float, float]
 _N = 18  # pos 3, vel 3, quat 4, rate 3, rotor speeds 4, energy 1
@@ -86,127 +93,229 @@ class PlantState:
         return quat_to_euler(self.q_enu_flu)
 
 
-Derivative = Callable[[Sequence[float], Vec4], list[float]]
+# --- the compiled kernel ------------------------------------------------------------------------------
+#
+# One source for the physics: scalar code over float64 arrays, compiled by numba when it is installed
+# (a 4 ms advance then costs a few µs instead of ~170 µs of interpreted Python) and run as plain Python
+# otherwise (``NUMBA_DISABLE_JIT=1`` gives the interpreted path for debugging).
+#
+# Packed constants P (indices):
+#   0 m, 1 ixx, 2 iyy, 3 izz, 4 kf, 5 km, 6 1/T_m, 7 J_r, 8-10 linear drag, 11-13 quadratic drag,
+#   14-16 wind ENU, 17 V_full, 18 V_full − V_empty, 19 capacity Wh, 20 efficiency,
+#   21-24 τx per newton of rotor i, 25-28 τy per newton, 29-32 τz per newton, 33-36 spin (±1)
+# Flags F: 0 motor_lag, 1 rotor_gyro, 2 drag, 3 ground_contact, 4 battery_sag.
+
+_P_LEN = 37
 
 
-def _make_derivative(vehicle: Vehicle) -> tuple[Derivative, Callable[[Sequence[float]], Vec3]]:
-    """Build ``f(y, ω_cmd) → ẏ`` and the specific-force function for ``vehicle`` (constants captured)."""
+def _forces(y: FloatArray, w0: float, w1: float, w2: float, w3: float, P: FloatArray, F: IntArray,
+            out: FloatArray) -> None:  # fmt: skip
+    """Thrust, torques, body drag and the rotation matrix at state ``y`` into ``out`` (17 values)."""
+    scale = 1.0
+    if F[4]:
+        used = y[17] / P[19]
+        volts = P[17] - P[18] * (used if used < 1.0 else 1.0)
+        scale = (volts / P[17]) ** 2
+    kf = P[4] * scale
+    f0, f1, f2, f3 = kf * w0 * w0, kf * w1 * w1, kf * w2 * w2, kf * w3 * w3
+    qw, qx, qy, qz = y[6], y[7], y[8], y[9]
+    r11 = 1.0 - 2.0 * (qy * qy + qz * qz)
+    r12 = 2.0 * (qx * qy - qw * qz)
+    r13 = 2.0 * (qx * qz + qw * qy)
+    r21 = 2.0 * (qx * qy + qw * qz)
+    r22 = 1.0 - 2.0 * (qx * qx + qz * qz)
+    r23 = 2.0 * (qy * qz - qw * qx)
+    r31 = 2.0 * (qx * qz - qw * qy)
+    r32 = 2.0 * (qy * qz + qw * qx)
+    r33 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    fdx = fdy = fdz = 0.0
+    if F[2]:
+        ax_, ay_, az_ = y[3] - P[14], y[4] - P[15], y[5] - P[16]
+        ub = r11 * ax_ + r21 * ay_ + r31 * az_  # Rᵀ v_rel: air-relative velocity in FLU
+        vb = r12 * ax_ + r22 * ay_ + r32 * az_
+        wb = r13 * ax_ + r23 * ay_ + r33 * az_
+        # F = −d ∘ v − c ∘ v |v| (vehicle file): quadratic drag scales with the air speed |v|,
+        # not with each component's own |v_i|, so it is invariant under yaw when cx = cy
+        speed = math.sqrt(ub * ub + vb * vb + wb * wb)
+        fdx = -(P[8] + P[11] * speed) * ub
+        fdy = -(P[9] + P[12] * speed) * vb
+        fdz = -(P[10] + P[13] * speed) * wb
+    out[0] = f0 + f1 + f2 + f3
+    out[1] = P[21] * f0 + P[22] * f1 + P[23] * f2 + P[24] * f3  # eq. (8)-(10): Σ y_i F_i
+    out[2] = P[25] * f0 + P[26] * f1 + P[27] * f2 + P[28] * f3  # −Σ x_i F_i
+    out[3] = P[29] * f0 + P[30] * f1 + P[31] * f2 + P[32] * f3  # eq. (7)
+    out[4], out[5], out[6] = fdx, fdy, fdz
+    out[7], out[8], out[9] = r11, r12, r13
+    out[10], out[11], out[12] = r21, r22, r23
+    out[13], out[14], out[15] = r31, r32, r33
+    out[16] = scale
+
+
+def _derivative(y: FloatArray, cmd: FloatArray, P: FloatArray, F: IntArray, fo: FloatArray,
+                dy: FloatArray) -> None:  # fmt: skip
+    """ẏ at ``y`` into ``dy``; ``fo`` is scratch for :func:`_forces`."""
+    w0, w1, w2, w3 = y[13], y[14], y[15], y[16]
+    if F[0]:
+        inv_tau = P[6]
+        dy[13] = (cmd[0] - w0) * inv_tau
+        dy[14] = (cmd[1] - w1) * inv_tau
+        dy[15] = (cmd[2] - w2) * inv_tau
+        dy[16] = (cmd[3] - w3) * inv_tau
+    else:
+        w0, w1, w2, w3 = cmd[0], cmd[1], cmd[2], cmd[3]
+        dy[13] = dy[14] = dy[15] = dy[16] = 0.0
+    _forces(y, w0, w1, w2, w3, P, F, fo)
+    thrust, tx, ty, tz = fo[0], fo[1], fo[2], fo[3]
+    p, q, r = y[10], y[11], y[12]
+    if F[1]:
+        # τ_g = −J_r Ω_r (ω × ẑ_b) = −J_r Ω_r (q, −p, 0), Ω_r = Σ spin_i ω_i = −ω1 + ω2 − ω3 + ω4
+        omega_r = P[33] * w0 + P[34] * w1 + P[35] * w2 + P[36] * w3
+        tx -= P[7] * omega_r * q
+        ty += P[7] * omega_r * p
+    inv_m = 1.0 / P[0]
+    fdx, fdy, fbz = fo[4], fo[5], thrust + fo[6]
+    # eq. (12): body force (thrust along +z_b plus drag) rotated to the world, minus gravity
+    ax = (fo[7] * fdx + fo[8] * fdy + fo[9] * fbz) * inv_m
+    ay = (fo[10] * fdx + fo[11] * fdy + fo[12] * fbz) * inv_m
+    az = (fo[13] * fdx + fo[14] * fdy + fo[15] * fbz) * inv_m - _G
+    ixx, iyy, izz = P[1], P[2], P[3]
+    # eq. (17)-(19)
+    dp = ((iyy - izz) * q * r + tx) / ixx
+    dq = ((izz - ixx) * p * r + ty) / iyy
+    dr = ((ixx - iyy) * p * q + tz) / izz
+    if F[3] and y[2] <= 0.0 and az <= 0.0:
+        # the ground supports the vehicle: no further fall, no tipping while resting
+        ax = ay = az = dp = dq = dr = 0.0
+    qw, qx, qy, qz = y[6], y[7], y[8], y[9]
+    dy[0], dy[1], dy[2] = y[3], y[4], y[5]
+    dy[3], dy[4], dy[5] = ax, ay, az
+    # q̇ = ½ q ⊗ (0, ω)
+    dy[6] = 0.5 * (-qx * p - qy * q - qz * r)
+    dy[7] = 0.5 * (qw * p + qy * r - qz * q)
+    dy[8] = 0.5 * (qw * q + qz * p - qx * r)
+    dy[9] = 0.5 * (qw * r + qx * q - qy * p)
+    dy[10], dy[11], dy[12] = dp, dq, dr
+    # energy: mechanical rotor power Σ km ω³ over the drive efficiency [Wh/s]
+    dy[17] = P[5] * fo[16] * (w0 * w0 * w0 + w1 * w1 * w1 + w2 * w2 * w2 + w3 * w3 * w3) / (P[20] * 3600.0)
+
+
+def _resting(y: FloatArray, cmd: FloatArray, P: FloatArray, F: IntArray, fo: FloatArray,
+             dy: FloatArray) -> bool:  # fmt: skip
+    """On the ground and unable to lift off with ``cmd``."""
+    _derivative(y, cmd, P, F, fo, dy)
+    return bool(dy[5] <= 0.0)
+
+
+def _ground_contact(y: FloatArray, cmd: FloatArray, P: FloatArray, F: IntArray, fo: FloatArray,
+                    dy: FloatArray) -> None:  # fmt: skip
+    """Project onto the ground: no sinking; resting (thrust cannot lift) means level and still."""
+    y[2] = 0.0
+    y[5] = max(y[5], 0.0)
+    if _resting(y, cmd, P, F, fo, dy):
+        qw, qx, qy, qz = y[6], y[7], y[8], y[9]
+        yaw = math.atan2(2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qy * qy + qz * qz))
+        y[3] = y[4] = y[5] = 0.0
+        y[10] = y[11] = y[12] = 0.0
+        y[6], y[7], y[8], y[9] = math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw)
+
+
+def _advance(y: FloatArray, cmd: FloatArray, n: int, h: float, P: FloatArray, F: IntArray,
+             sf: FloatArray) -> None:  # fmt: skip
+    """``n`` RK4 sub-steps of ``h`` s in place on ``y``, then the specific force at the end into ``sf``."""
+    fo = np.empty(17)
+    k1, k2, k3, k4 = np.empty(_N), np.empty(_N), np.empty(_N), np.empty(_N)
+    tmp = np.empty(_N)
+    h2, h6 = 0.5 * h, h / 6.0
+    for _ in range(n):
+        _derivative(y, cmd, P, F, fo, k1)
+        for i in range(_N):
+            tmp[i] = y[i] + h2 * k1[i]
+        _derivative(tmp, cmd, P, F, fo, k2)
+        for i in range(_N):
+            tmp[i] = y[i] + h2 * k2[i]
+        _derivative(tmp, cmd, P, F, fo, k3)
+        for i in range(_N):
+            tmp[i] = y[i] + h * k3[i]
+        _derivative(tmp, cmd, P, F, fo, k4)
+        for i in range(_N):
+            y[i] += h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
+        qn = math.sqrt(y[6] * y[6] + y[7] * y[7] + y[8] * y[8] + y[9] * y[9])
+        y[6] /= qn
+        y[7] /= qn
+        y[8] /= qn
+        y[9] /= qn
+        if F[3] and y[2] <= 0.0:
+            _ground_contact(y, cmd, P, F, fo, k1)
+    if not F[0]:
+        y[13], y[14], y[15], y[16] = cmd[0], cmd[1], cmd[2], cmd[3]
+    # what an ideal accelerometer reads at the final state
+    inv_m = 1.0 / P[0]
+    if F[3] and y[2] <= 0.0 and y[5] <= 0.0 and _resting(y, y[13:17].copy(), P, F, fo, k1):
+        # resting: the ground carries what the rotors do not, so the reading is Rᵀ (0, 0, g)
+        qw, qx, qy, qz = y[6], y[7], y[8], y[9]
+        sf[0] = 2.0 * (qx * qz - qw * qy) * _G
+        sf[1] = 2.0 * (qy * qz + qw * qx) * _G
+        sf[2] = (1.0 - 2.0 * (qx * qx + qy * qy)) * _G
+    else:
+        _forces(y, y[13], y[14], y[15], y[16], P, F, fo)
+        sf[0] = fo[4] * inv_m
+        sf[1] = fo[5] * inv_m
+        sf[2] = (fo[0] + fo[6]) * inv_m
+
+
+def _derivative_public(y: FloatArray, cmd: FloatArray, P: FloatArray, F: IntArray, dy: FloatArray) -> None:
+    fo = np.empty(17)
+    _derivative(y, cmd, P, F, fo, dy)
+
+
+try:  # compile the kernel once per machine (cached next to this file)
+    import numba
+
+    _jit = numba.njit(cache=True, fastmath=False, nogil=True)
+    _forces = _jit(_forces)
+    _derivative = _jit(_derivative)
+    _resting = _jit(_resting)
+    _ground_contact = _jit(_ground_contact)
+    _advance = _jit(_advance)
+    _derivative_public = _jit(_derivative_public)
+    COMPILED = True
+except ImportError:  # pragma: no cover - numba is a declared dependency; this keeps the module importable
+    COMPILED = False
+
+
+def _pack(vehicle: Vehicle) -> tuple[FloatArray, IntArray]:
+    """Constants and option flags of ``vehicle`` for the kernel (layout above)."""
     opts = vehicle.options
-    m = vehicle.mass_kg
-    inv_m = 1.0 / m
-    ixx, iyy, izz = vehicle.inertia_kg_m2
-    kf, km = vehicle.kf_n_s2, vehicle.km_nm_s2
     B = vehicle.effectiveness()  # the same rotor table the controller's mixer is derived from
-    bx = [float(v) for v in B[1]]  # τx per newton of each rotor
-    by = [float(v) for v in B[2]]
-    bz = [float(v) for v in B[3]]
-    spins = [float(r.spin) for r in vehicle.rotors]
-    inv_tau_m = 1.0 / vehicle.motor_time_constant_s
-    jr = vehicle.rotor_inertia_kg_m2
-    dlx, dly, dlz = vehicle.drag_linear_n_per_m_s
-    dqx, dqy, dqz = vehicle.drag_quadratic_n_per_m2_s2
-    wx_, wy_, wz_ = vehicle.wind_enu_m_s if opts.wind else (0.0, 0.0, 0.0)
     bat = vehicle.battery
-    v_full, v_span, cap_wh, eff = (
-        bat.voltage_full_v,
-        bat.voltage_full_v - bat.voltage_empty_v,
-        bat.capacity_wh,
-        bat.efficiency,
+    wind = vehicle.wind_enu_m_s if opts.wind else (0.0, 0.0, 0.0)
+    P = np.array(
+        [
+            vehicle.mass_kg,
+            *vehicle.inertia_kg_m2,
+            vehicle.kf_n_s2,
+            vehicle.km_nm_s2,
+            1.0 / vehicle.motor_time_constant_s,
+            vehicle.rotor_inertia_kg_m2,
+            *vehicle.drag_linear_n_per_m_s,
+            *vehicle.drag_quadratic_n_per_m2_s2,
+            *wind,
+            bat.voltage_full_v,
+            bat.voltage_full_v - bat.voltage_empty_v,
+            bat.capacity_wh,
+            bat.efficiency,
+            *B[1],
+            *B[2],
+            *B[3],
+            *(float(r.spin) for r in vehicle.rotors),
+        ],
+        dtype=np.float64,
     )
-    motor_lag, rotor_gyro, drag = opts.motor_lag, opts.rotor_gyro, opts.drag
-    ground, sag = opts.ground_contact, opts.battery_sag
-    b0x, b1x, b2x, b3x = bx
-    b0y, b1y, b2y, b3y = by
-    b0z, b1z, b2z, b3z = bz
-    s0, s1, s2, s3 = spins
-
-    def forces(y: Sequence[float], w0: float, w1: float, w2: float, w3: float) -> tuple[float, ...]:
-        """Thrust, torques and body drag at state y with rotor speeds w (shared by f and sensors)."""
-        scale = 1.0
-        if sag:
-            volts = v_full - v_span * min(1.0, y[17] / cap_wh)
-            scale = (volts / v_full) ** 2
-        f0, f1, f2, f3 = (
-            kf * scale * w0 * w0,
-            kf * scale * w1 * w1,
-            kf * scale * w2 * w2,
-            kf * scale * w3 * w3,
-        )
-        thrust = f0 + f1 + f2 + f3
-        tx = b0x * f0 + b1x * f1 + b2x * f2 + b3x * f3
-        ty = b0y * f0 + b1y * f1 + b2y * f2 + b3y * f3
-        tz = b0z * f0 + b1z * f1 + b2z * f2 + b3z * f3
-        qw, qx, qy, qz = y[6], y[7], y[8], y[9]
-        # rotation matrix body → world (only the entries needed)
-        r11 = 1.0 - 2.0 * (qy * qy + qz * qz)
-        r12 = 2.0 * (qx * qy - qw * qz)
-        r13 = 2.0 * (qx * qz + qw * qy)
-        r21 = 2.0 * (qx * qy + qw * qz)
-        r22 = 1.0 - 2.0 * (qx * qx + qz * qz)
-        r23 = 2.0 * (qy * qz - qw * qx)
-        r31 = 2.0 * (qx * qz - qw * qy)
-        r32 = 2.0 * (qy * qz + qw * qx)
-        r33 = 1.0 - 2.0 * (qx * qx + qy * qy)
-        fdx = fdy = fdz = 0.0
-        if drag:
-            ax_, ay_, az_ = y[3] - wx_, y[4] - wy_, y[5] - wz_
-            ub = r11 * ax_ + r21 * ay_ + r31 * az_  # Rᵀ v_rel: air-relative velocity in FLU
-            vb = r12 * ax_ + r22 * ay_ + r32 * az_
-            wb = r13 * ax_ + r23 * ay_ + r33 * az_
-            # F = −d ∘ v − c ∘ v |v| (vehicle file): quadratic drag scales with the air speed |v|,
-            # not with each component's own |v_i|, so it is invariant under yaw when cx = cy
-            speed = math.sqrt(ub * ub + vb * vb + wb * wb)
-            fdx = -(dlx + dqx * speed) * ub
-            fdy = -(dly + dqy * speed) * vb
-            fdz = -(dlz + dqz * speed) * wb
-        return (thrust, tx, ty, tz, fdx, fdy, fdz, r11, r12, r13, r21, r22, r23, r31, r32, r33, scale)
-
-    def f(y: Sequence[float], cmd: Vec4) -> list[float]:
-        w0, w1, w2, w3 = y[13], y[14], y[15], y[16]
-        if motor_lag:
-            dw0 = (cmd[0] - w0) * inv_tau_m
-            dw1 = (cmd[1] - w1) * inv_tau_m
-            dw2 = (cmd[2] - w2) * inv_tau_m
-            dw3 = (cmd[3] - w3) * inv_tau_m
-        else:
-            w0, w1, w2, w3 = cmd
-            dw0 = dw1 = dw2 = dw3 = 0.0
-        (thrust, tx, ty, tz, fdx, fdy, fdz, r11, r12, r13, r21, r22, r23, r31, r32, r33, scale) = forces(
-            y, w0, w1, w2, w3
-        )
-        p, q, r = y[10], y[11], y[12]
-        if rotor_gyro:
-            # τ_g = −J_r Ω_r (ω × ẑ_b) = −J_r Ω_r (q, −p, 0)
-            omega_r = s0 * w0 + s1 * w1 + s2 * w2 + s3 * w3
-            tx -= jr * omega_r * q
-            ty += jr * omega_r * p
-        # eq. (12): body force (thrust along +z_b plus drag) rotated to world, minus gravity
-        fbz = thrust + fdz
-        ax = (r11 * fdx + r12 * fdy + r13 * fbz) * inv_m
-        ay = (r21 * fdx + r22 * fdy + r23 * fbz) * inv_m
-        az = (r31 * fdx + r32 * fdy + r33 * fbz) * inv_m - _G
-        # eq. (17)–(19)
-        dp = ((iyy - izz) * q * r + tx) / ixx
-        dq = ((izz - ixx) * p * r + ty) / iyy
-        dr = ((ixx - iyy) * p * q + tz) / izz
-        if ground and y[2] <= 0.0 and az <= 0.0:
-            # the ground supports the vehicle: no further fall, no tipping while resting
-            ax = ay = az = dp = dq = dr = 0.0
-        qw, qx, qy, qz = y[6], y[7], y[8], y[9]
-        # q̇ = ½ q ⊗ (0, ω)
-        dqw = 0.5 * (-qx * p - qy * q - qz * r)
-        dqx = 0.5 * (qw * p + qy * r - qz * q)
-        dqy = 0.5 * (qw * q + qz * p - qx * r)
-        dqz = 0.5 * (qw * r + qx * q - qy * p)
-        # energy: mechanical rotor power Σ km ω³ over the drive efficiency [Wh/s]
-        de = km * scale * (w0 * w0 * w0 + w1 * w1 * w1 + w2 * w2 * w2 + w3 * w3 * w3) / (eff * 3600.0)
-        return [y[3], y[4], y[5], ax, ay, az, dqw, dqx, dqy, dqz, dp, dq, dr, dw0, dw1, dw2, dw3, de]
-
-    def specific_force(y: Sequence[float]) -> Vec3:
-        fo = forces(y, y[13], y[14], y[15], y[16])
-        return (fo[4] * inv_m, fo[5] * inv_m, (fo[0] + fo[6]) * inv_m)
-
-    return f, specific_force
+    assert P.shape == (_P_LEN,)
+    F = np.array(
+        [opts.motor_lag, opts.rotor_gyro, opts.drag, opts.ground_contact, opts.battery_sag], dtype=np.int64
+    )
+    return P, F
 
 
 class Plant:
@@ -218,7 +327,7 @@ class Plant:
         ground_z_m: height of the ground in ENU [m].
     """
 
-    __slots__ = ("_derivative", "_specific_force", "ground_z_m", "substep_s", "vehicle")
+    __slots__ = ("_F", "_P", "ground_z_m", "substep_s", "vehicle")
 
     def __init__(self, vehicle: Vehicle, *, substep_s: float = 0.001, ground_z_m: float = 0.0) -> None:
         if not (substep_s > 0.0 and math.isfinite(substep_s)):
@@ -226,7 +335,7 @@ class Plant:
         self.vehicle = vehicle
         self.substep_s = substep_s
         self.ground_z_m = ground_z_m
-        self._derivative, self._specific_force = _make_derivative(vehicle)
+        self._P, self._F = _pack(vehicle)
 
     def initial_state(
         self,
@@ -242,14 +351,16 @@ class Plant:
         """A state at rest (by default on the ground at the origin, nose along ``yaw_rad``)."""
         q = q_enu_flu if q_enu_flu is not None else euler_to_quat(0.0, 0.0, yaw_rad)
         rel = (pos_enu_m[0], pos_enu_m[1], pos_enu_m[2] - self.ground_z_m)
-        y = [*rel, *vel_enu_m_s, *q, *rate_flu_rad_s, *rotor_speed_rad_s, 0.0]
-        return self._to_state(y, time_us)
+        y = np.array([*rel, *vel_enu_m_s, *q, *rate_flu_rad_s, *rotor_speed_rad_s, 0.0])
+        return self._integrate(y, np.array(rotor_speed_rad_s, dtype=np.float64), 0, 0.0, time_us)
 
     def derivative(self, state: PlantState, rotor_speed_cmd_rad_s: Vec4) -> tuple[float, ...]:
         """ẏ of the 18 flat states at ``state`` (for tests and analysis)."""
-        y = list(state.flat())
+        y = np.array(state.flat())
         y[2] -= self.ground_z_m
-        return tuple(self._derivative(y, rotor_speed_cmd_rad_s))
+        dy = np.empty(_N)
+        _derivative_public(y, np.array(rotor_speed_cmd_rad_s, dtype=np.float64), self._P, self._F, dy)
+        return tuple(dy.tolist())
 
     def advance(
         self, state: PlantState, rotor_speed_cmd_rad_s: Sequence[float], duration_s: float
@@ -271,56 +382,19 @@ class Plant:
         c = [0.0 if not math.isfinite(w) else min(w_max, max(0.0, w)) for w in rotor_speed_cmd_rad_s]
         if len(c) != 4:
             raise ValueError("expected four rotor-speed commands")
-        cmd: Vec4 = (c[0], c[1], c[2], c[3])
         n = max(1, math.ceil(duration_s / self.substep_s - 1e-9)) if duration_s > 0.0 else 0
         h = duration_s / n if n else 0.0
-        y = list(state.flat())
+        y = np.array(state.flat())
         y[2] -= self.ground_z_m
-        f = self._derivative
-        ground = self.vehicle.options.ground_contact
-        lag = self.vehicle.options.motor_lag
-        h2, h6 = 0.5 * h, h / 6.0
-        for _ in range(n):
-            k1 = f(y, cmd)
-            k2 = f([a + h2 * b for a, b in zip(y, k1, strict=True)], cmd)
-            k3 = f([a + h2 * b for a, b in zip(y, k2, strict=True)], cmd)
-            k4 = f([a + h * b for a, b in zip(y, k3, strict=True)], cmd)
-            y = [
-                a + h6 * (b1 + 2.0 * (b2 + b3) + b4)
-                for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4, strict=True)
-            ]
-            qn = math.sqrt(y[6] * y[6] + y[7] * y[7] + y[8] * y[8] + y[9] * y[9])
-            y[6] /= qn
-            y[7] /= qn
-            y[8] /= qn
-            y[9] /= qn
-            if ground and y[2] <= 0.0:
-                self._ground_contact(y, cmd)
-        if not lag:
-            y[13], y[14], y[15], y[16] = cmd
-        return self._to_state(y, state.time_us + round(duration_s * 1e6))
+        return self._integrate(y, np.array(c), n, h, state.time_us + round(duration_s * 1e6))
 
-    def _ground_contact(self, y: list[float], cmd: Vec4) -> None:
-        """Project onto the ground: no sinking; resting (thrust cannot lift) means level and still."""
-        y[2] = 0.0
-        y[5] = max(y[5], 0.0)
-        if self._derivative(y, cmd)[5] <= 0.0:
-            _, _, yaw = quat_to_euler((y[6], y[7], y[8], y[9]))
-            y[3] = y[4] = y[5] = 0.0
-            y[10] = y[11] = y[12] = 0.0
-            y[6], y[7], y[8], y[9] = euler_to_quat(0.0, 0.0, yaw)
+    def _integrate(self, y: FloatArray, cmd: FloatArray, n: int, h: float, time_us: int) -> PlantState:
+        sf = np.empty(3)
+        _advance(y, cmd, n, h, self._P, self._F, sf)
+        return self._to_state(y.tolist(), (float(sf[0]), float(sf[1]), float(sf[2])), time_us)
 
-    def _to_state(self, y: Sequence[float], time_us: int) -> PlantState:
+    def _to_state(self, y: list[float], sf: Vec3, time_us: int) -> PlantState:
         on_ground = self.vehicle.options.ground_contact and y[2] <= 0.0 and y[5] <= 0.0
-        sf = self._specific_force(y)
-        if on_ground and self._derivative(y, (y[13], y[14], y[15], y[16]))[5] <= 0.0:
-            # resting: the ground pushes up with whatever the rotors do not carry
-            qw, qx, qy, qz = y[6], y[7], y[8], y[9]
-            # gravity reaction g ẑ_world expressed in body: Rᵀ (0, 0, g) − what thrust/drag already give
-            gx = 2.0 * (qx * qz - qw * qy) * _G
-            gy = 2.0 * (qy * qz + qw * qx) * _G
-            gz = (1.0 - 2.0 * (qx * qx + qy * qy)) * _G
-            sf = (gx, gy, gz)
         return PlantState(
             time_us=time_us,
             pos_enu_m=(y[0], y[1], y[2] + self.ground_z_m),

@@ -41,6 +41,7 @@ class Allocator:
         "_m_inv",
         "_pairs",
         "_priority",
+        "_yaw_split",
         "effectiveness",
         "mixer",
         "mixer_inverse",
@@ -64,6 +65,17 @@ class Allocator:
         self._pairs: tuple[tuple[int, int], ...] = tuple(
             (i, j) for i in range(4) for j in range(4) if self._m_inv[i][3] != self._m_inv[j][3]
         )
+        # rotors whose yaw weight is +a and −a, when the yaw column has that form (fast path of step 2)
+        yaw_col = [row[3] for row in self._m_inv]
+        pos = tuple(i for i in range(4) if yaw_col[i] > 0.0)
+        neg = tuple(i for i in range(4) if yaw_col[i] < 0.0)
+        self._yaw_split: tuple[tuple[int, int], tuple[int, int]] | None = None
+        if (
+            len(pos) == 2
+            and len(neg) == 2
+            and math.isclose(min(abs(c) for c in yaw_col), max(abs(c) for c in yaw_col), rel_tol=1e-12)
+        ):
+            self._yaw_split = ((pos[0], pos[1]), (neg[0], neg[1]))
         self._f_max = vehicle.thrust_max_per_rotor_n
         self._priority = priority
         if min(self._collective) <= 0.0:
@@ -133,12 +145,9 @@ class Allocator:
                 or f2 != m20 * u1 + r2 + y2
                 or f3 != m30 * u1 + r3 + y3
             )
-        thrusts = (f0, f1, f2, f3)
         inv_kf = self._inv_kf
         speeds = (_sqrt(f0 * inv_kf), _sqrt(f1 * inv_kf), _sqrt(f2 * inv_kf), _sqrt(f3 * inv_kf))
-        return RotorCommand(
-            wrench.timestamp_us, thrusts, speeds, self.wrench_of(thrusts, wrench.timestamp_us), saturated
-        )
+        return RotorCommand(wrench.timestamp_us, (f0, f1, f2, f3), speeds, saturated)
 
     def _prioritised(self, u1: float, rp: Vec4, yw: Vec4) -> tuple[float, float, float, float, bool]:
         """Seed step 22: roll/pitch first, then yaw, then collective thrust absorbs the rest.
@@ -161,12 +170,25 @@ class Allocator:
         # whose yaw deviation grows apart gives the linear bound k ≤ (F_max − (rp_i − rp_j))/(yw_i − yw_j).
         rps = (r0, r1, r2, r3)
         k = 1.0
-        for i, j in self._pairs:
-            slope = yw[i] - yw[j]
+        split = self._yaw_split
+        if split is not None:
+            # yaw weights ±a (every quad of the seed): the binding pair is the largest rp among the
+            # rotors yaw pushes up against the smallest among those it pulls down
+            up, down = split
+            if yw[up[0]] < 0.0:
+                up, down = down, up
+            slope = 2.0 * yw[up[0]]  # yw_i − yw_j for i in up, j in down; 0 when there is no yaw demand
             if slope > 0.0:
-                k_ij = (f_max - (rps[i] - rps[j])) / slope
-                if k_ij < k:
-                    k = k_ij if k_ij > 0.0 else 0.0
+                k_b = (f_max - (max(rps[up[0]], rps[up[1]]) - min(rps[down[0]], rps[down[1]]))) / slope
+                if k_b < k:
+                    k = k_b if k_b > 0.0 else 0.0
+        else:
+            for i, j in self._pairs:
+                slope = yw[i] - yw[j]
+                if slope > 0.0:
+                    k_ij = (f_max - (rps[i] - rps[j])) / slope
+                    if k_ij < k:
+                        k = k_ij if k_ij > 0.0 else 0.0
         if k < 1.0:
             saturated = True
         d0, d1, d2, d3 = r0 + k * yw[0], r1 + k * yw[1], r2 + k * yw[2], r3 + k * yw[3]

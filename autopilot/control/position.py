@@ -36,10 +36,11 @@ class PositionPid:
     Holds only the integrator state; gains are replaced with :meth:`set_gains`.
     """
 
-    __slots__ = ("_gains", "_int_x", "_int_y", "_int_z")
+    __slots__ = ("_gains", "_int_x", "_int_y", "_int_z", "_tan_tilt_max")
 
     def __init__(self, gains: PositionGains) -> None:
         self._gains = gains
+        self._tan_tilt_max = math.tan(gains.tilt_max_rad)
         self._int_x = 0.0
         self._int_y = 0.0
         self._int_z = 0.0
@@ -47,6 +48,7 @@ class PositionPid:
     def set_gains(self, gains: PositionGains) -> None:
         """Use new gains from the next update on (integrator kept, re-bounded)."""
         self._gains = gains
+        self._tan_tilt_max = math.tan(gains.tilt_max_rad)
         self._clamp_integrators()
 
     def reset(self) -> None:
@@ -108,7 +110,7 @@ class PositionPid:
         az = min(g.acc_up_max_m_s2, max(-g.acc_down_max_m_s2, az_unsat))
         saturated_z = az != az_unsat
         # Horizontal acceleration the tilt clamp can buy at this specific thrust (seed eq. 27 inverted).
-        a_xy_max = (az + _G) * math.tan(g.tilt_max_rad)
+        a_xy_max = (az + _G) * self._tan_tilt_max
         a_xy = math.hypot(ax, ay)
         saturated_xy = a_xy > a_xy_max
         ax_unsat, ay_unsat = ax, ay

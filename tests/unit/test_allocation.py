@@ -11,10 +11,15 @@ from hypothesis import strategies as st
 
 from autopilot.airframe import Frame, Vehicle, load_builtin_vehicle
 from autopilot.control.allocation import Allocator
-from autopilot.messages import WrenchSetpoint
+from autopilot.messages import RotorCommand, WrenchSetpoint
 
 PLUS = load_builtin_vehicle(Frame.PLUS)
 X = load_builtin_vehicle(Frame.X)
+
+
+def achieved(vehicle: Vehicle, cmd: RotorCommand) -> WrenchSetpoint:
+    """The wrench the command's rotor thrusts actually produce."""
+    return Allocator(vehicle).wrench_of(cmd.thrust_n)
 
 
 def roll_wrench(vehicle: Vehicle, thrust_n: float, u2: float) -> WrenchSetpoint:
@@ -30,8 +35,8 @@ def test_unsaturated_both_modes_equal_the_exact_inverse(vehicle: Vehicle) -> Non
         cmd = alloc.allocate(w)
         assert not cmd.saturated
         assert cmd.thrust_n == pytest.approx(alloc.thrusts_unlimited(alloc.demands(w)), abs=1e-12)
-        assert cmd.achieved.thrust_n == pytest.approx(w.thrust_n)
-        assert cmd.achieved.torque_flu_nm == pytest.approx(w.torque_flu_nm, abs=1e-12)
+        assert achieved(vehicle, cmd).thrust_n == pytest.approx(w.thrust_n)
+        assert achieved(vehicle, cmd).torque_flu_nm == pytest.approx(w.torque_flu_nm, abs=1e-12)
         # eq. (37): ω = √(F/kf)
         assert cmd.speed_rad_s == pytest.approx([math.sqrt(f / vehicle.kf_n_s2) for f in cmd.thrust_n])
 
@@ -44,8 +49,8 @@ def test_plus_plain_clipping_climbs_while_under_rolling() -> None:
     # THEN clipping F4 at zero raises ΣF above the demand and delivers less roll (step 22)
     assert plain.saturated
     assert plain.thrust_n[3] == 0.0
-    assert plain.achieved.thrust_n > thrust + 0.5
-    assert plain.achieved.torque_flu_nm[0] < 0.95 * u2 * PLUS.moment_arm_m
+    assert achieved(PLUS, plain).thrust_n > thrust + 0.5
+    assert achieved(PLUS, plain).torque_flu_nm[0] < 0.95 * u2 * PLUS.moment_arm_m
 
 
 def test_plus_priority_delivers_roll_exactly_while_feasible() -> None:
@@ -53,8 +58,8 @@ def test_plus_priority_delivers_roll_exactly_while_feasible() -> None:
     u2 = 7.0  # spread 7 N ≤ F_max 7.07 N: feasible with a higher collective
     cmd = Allocator(PLUS, priority=True).allocate(roll_wrench(PLUS, thrust, u2))
     assert cmd.saturated  # collective had to move
-    assert cmd.achieved.torque_flu_nm[0] == pytest.approx(u2 * PLUS.moment_arm_m, rel=1e-12)
-    assert cmd.achieved.torque_flu_nm[1:] == pytest.approx((0.0, 0.0), abs=1e-12)
+    assert achieved(PLUS, cmd).torque_flu_nm[0] == pytest.approx(u2 * PLUS.moment_arm_m, rel=1e-12)
+    assert achieved(PLUS, cmd).torque_flu_nm[1:] == pytest.approx((0.0, 0.0), abs=1e-12)
     assert all(0.0 <= f <= PLUS.thrust_max_per_rotor_n for f in cmd.thrust_n)
 
 
@@ -63,7 +68,7 @@ def test_priority_scales_roll_pitch_together_when_infeasible() -> None:
     l = PLUS.moment_arm_m
     w = WrenchSetpoint(0, PLUS.weight_n, (10.0 * l, 5.0 * l, 0.0))
     cmd = Allocator(PLUS).allocate(w)
-    tx, ty, _ = cmd.achieved.torque_flu_nm
+    tx, ty, _ = achieved(PLUS, cmd).torque_flu_nm
     # THEN the direction of the roll/pitch torque is kept (ratio 2:1) at reduced magnitude
     assert tx / ty == pytest.approx(2.0, rel=1e-9)
     assert tx < 10.0 * l
@@ -78,7 +83,7 @@ def test_x_pure_roll_does_not_saturate_where_plus_does() -> None:
     x_cmd = Allocator(X, priority=False).allocate(w)
     assert plus_cmd.saturated
     assert not x_cmd.saturated
-    assert x_cmd.achieved.torque_flu_nm[0] == pytest.approx(tau_x)
+    assert achieved(X, x_cmd).torque_flu_nm[0] == pytest.approx(tau_x)
 
 
 @pytest.mark.parametrize("vehicle", [PLUS, X], ids=["plus", "x"])
@@ -89,8 +94,8 @@ def test_yaw_yields_to_roll_and_pitch(vehicle: Vehicle) -> None:
     cmd = Allocator(vehicle).allocate(w)
     # THEN roll is exact, yaw is reduced but keeps its sign, and limits hold
     assert cmd.saturated
-    assert cmd.achieved.torque_flu_nm[0] == pytest.approx(5.0 * l, rel=1e-9)
-    assert 0.0 < cmd.achieved.torque_flu_nm[2] < 2.0
+    assert achieved(vehicle, cmd).torque_flu_nm[0] == pytest.approx(5.0 * l, rel=1e-9)
+    assert 0.0 < achieved(vehicle, cmd).torque_flu_nm[2] < 2.0
     assert all(-1e-12 <= f <= vehicle.thrust_max_per_rotor_n + 1e-12 for f in cmd.thrust_n)
 
 
@@ -99,9 +104,9 @@ def test_collective_absorbs_the_rest(vehicle: Vehicle) -> None:
     l = vehicle.moment_arm_m
     w = WrenchSetpoint(0, 10.0 * vehicle.weight_n, (2.0 * l, 0.0, 0.0))  # far more thrust than possible
     cmd = Allocator(vehicle).allocate(w)
-    assert cmd.achieved.torque_flu_nm[0] == pytest.approx(2.0 * l, rel=1e-9)
+    assert achieved(vehicle, cmd).torque_flu_nm[0] == pytest.approx(2.0 * l, rel=1e-9)
     assert max(cmd.thrust_n) == pytest.approx(vehicle.thrust_max_per_rotor_n)
-    assert cmd.achieved.thrust_n < 4 * vehicle.thrust_max_per_rotor_n
+    assert achieved(vehicle, cmd).thrust_n < 4 * vehicle.thrust_max_per_rotor_n
 
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
@@ -138,5 +143,19 @@ def test_limits_always_hold_and_feasible_roll_pitch_is_exact(
     if priority:
         rp = np.array(alloc.thrusts_unlimited((0.0, u2, u3, 0.0)))
         if rp.max() - rp.min() <= f_max:
-            assert cmd.achieved.torque_flu_nm[0] == pytest.approx(u2 * l, rel=1e-9, abs=1e-9)
-            assert cmd.achieved.torque_flu_nm[1] == pytest.approx(u3 * l, rel=1e-9, abs=1e-9)
+            assert achieved(vehicle, cmd).torque_flu_nm[0] == pytest.approx(u2 * l, rel=1e-9, abs=1e-9)
+            assert achieved(vehicle, cmd).torque_flu_nm[1] == pytest.approx(u3 * l, rel=1e-9, abs=1e-9)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.sampled_from([PLUS, X]), st.floats(min_value=0.0, max_value=40.0), finite, finite, finite)
+def test_yaw_fast_path_equals_the_pairwise_bound(
+    vehicle: Vehicle, thrust: float, u2: float, u3: float, yaw_nm: float
+) -> None:
+    # The ±a yaw-weight shortcut of step 2 must give exactly what the general pairwise bound gives.
+    fast = Allocator(vehicle)
+    general = Allocator(vehicle)
+    general._yaw_split = None  # force the general path
+    l = vehicle.moment_arm_m
+    w = WrenchSetpoint(0, thrust, (u2 * l, u3 * l, yaw_nm * 0.05))
+    assert fast.allocate(w).thrust_n == pytest.approx(general.allocate(w).thrust_n, abs=1e-12)
