@@ -30,7 +30,6 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import pymap3d
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.airframe import Vehicle
@@ -187,13 +186,12 @@ class PlantServer:
     # --- the loop --------------------------------------------------------------------------------
 
     def _truth(self, state: PlantState) -> GroundTruth:
-        home = self.config.home
-        lat, lon, alt = pymap3d.enu2geodetic(*state.pos_enu_m, home.lat_deg, home.lon_deg, home.alt_amsl_m)
+        lat, lon, alt = self.sensors.local_frame.enu_to_geodetic(*state.pos_enu_m)
         return GroundTruth(
             timestamp_us=state.time_us,
-            lat_deg=float(lat),
-            lon_deg=float(lon),
-            alt_amsl_m=float(alt),
+            lat_deg=lat,
+            lon_deg=lon,
+            alt_amsl_m=alt,
             pos_enu_m=state.pos_enu_m,
             vel_enu_m_s=state.vel_enu_m_s,
             q_enu_flu=state.q_enu_flu,

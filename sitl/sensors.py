@@ -18,7 +18,8 @@ Models (frames and units as in :mod:`autopilot.rotation`; world ENU, body FLU):
   rotated into the body with the transpose of the attitude, plus white noise.
 * **Barometer**: ISA pressure and temperature at ``home.alt_amsl_m + z`` plus white noise.
 * **GNSS**: the ENU position relative to ``home`` plus white noise, converted to WGS-84 with
-  :func:`pymap3d.enu2geodetic`; ENU velocity plus white noise; 3D fix. A fix is produced at
+  :class:`autopilot.geodesy.LocalFrame` (pymap3d, inverted by Newton iteration);
+  ENU velocity plus white noise; 3D fix. A fix is produced at
   ``gps_rate_hz`` of simulated time. Heights are taken as AMSL throughout: the geoid undulation is a
   constant over a flight area and is ignored. GNSS errors are white per fix (a real receiver's are
   correlated over seconds).
@@ -36,9 +37,9 @@ from dataclasses import dataclass, fields, replace
 from typing import Any, ClassVar
 
 import numpy as np
-import pymap3d
 
 from autopilot.environment import earth_field_enu_gauss, isa_pressure_hpa, isa_temperature_k
+from autopilot.geodesy import LocalFrame
 from autopilot.messages import BaroSample, GpsSample, ImuSample, MagSample
 from autopilot.rotation import Vec3, mat_t_vec, quat_to_matrix
 from sitl.dynamics import PlantState
@@ -230,6 +231,7 @@ class SensorSuite:
         "_imu_rng",
         "_mag_rng",
         "home",
+        "local_frame",
         "noise",
         "seed",
     )
@@ -251,6 +253,7 @@ class SensorSuite:
         self._accel_bias_flu_m_s2: Vec3 = (sa * z[0], sa * z[1], sa * z[2])
         self._gyro_bias_flu_rad_s: Vec3 = (sg * z[3], sg * z[4], sg * z[5])
         self._field_enu_gauss = earth_field_enu_gauss(home.lat_deg, home.lon_deg, home.alt_amsl_m)
+        self.local_frame = LocalFrame(home.lat_deg, home.lon_deg, home.alt_amsl_m)
         self._imu_last_us: int | None = None
         self._gps_epoch_us = 0  # time of the first fix of the current schedule [µs]
         self._gps_count = 0  # index of the next due fix of the current schedule
@@ -400,13 +403,11 @@ class SensorSuite:
         return self._gps_epoch_us + k * _US_PER_S / self.noise.gps_rate_hz
 
     def _fix(self, state: PlantState) -> GpsSample:
-        n, home = self.noise, self.home
+        n = self.noise
         z = self._gps_rng.standard_normal(6).tolist()
         sh, sv, svel = n.gps_horizontal_sigma_m, n.gps_vertical_sigma_m, n.gps_velocity_sigma_m_s
         e, nn, u = state.pos_enu_m
-        lat, lon, alt = pymap3d.enu2geodetic(
-            e + sh * z[0], nn + sh * z[1], u + sv * z[2], home.lat_deg, home.lon_deg, home.alt_amsl_m
-        )
+        lat, lon, alt = self.local_frame.enu_to_geodetic(e + sh * z[0], nn + sh * z[1], u + sv * z[2])
         v = state.vel_enu_m_s
         return GpsSample(
             timestamp_us=state.time_us,

@@ -1,0 +1,41 @@
+"""LocalFrame: its fast inverse agrees with pymap3d's own enu2geodetic."""
+
+from __future__ import annotations
+
+import pymap3d
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from autopilot.geodesy import LocalFrame
+
+ORIGINS = [(47.397742, 8.545594, 488.0), (-33.9, 151.2, 20.0), (64.1, -21.9, 0.0)]
+coord = st.floats(min_value=-5000.0, max_value=5000.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.sampled_from(ORIGINS), coord, coord, st.floats(min_value=-100.0, max_value=1000.0))
+def test_enu_to_geodetic_matches_pymap3d(
+    origin: tuple[float, float, float], e: float, n: float, u: float
+) -> None:
+    frame = LocalFrame(*origin)
+    lat, lon, alt = frame.enu_to_geodetic(e, n, u)
+    ref_lat, ref_lon, ref_alt = pymap3d.enu2geodetic(e, n, u, *origin)
+    # 1e-9 deg is 0.1 mm; the iteration stops at a residual of 0.1 mm
+    assert lat == pytest.approx(float(ref_lat), abs=1e-9)
+    assert lon == pytest.approx(float(ref_lon), abs=1e-9)
+    assert alt == pytest.approx(float(ref_alt), abs=1e-4)
+    assert frame.geodetic_to_enu(lat, lon, alt) == pytest.approx((e, n, u), abs=1e-4)
+
+
+def test_north_is_north_and_up_is_up() -> None:
+    frame = LocalFrame(47.0, 8.0, 400.0)
+    lat, lon, alt = frame.enu_to_geodetic(0.0, 100.0, 10.0)
+    assert lat > 47.0
+    assert lon == pytest.approx(8.0, abs=1e-12)
+    assert alt == pytest.approx(410.0, abs=1e-3)
+
+
+def test_bad_origin_is_refused() -> None:
+    with pytest.raises(ValueError, match="bad origin"):
+        LocalFrame(95.0, 0.0, 0.0)
