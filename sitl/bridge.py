@@ -27,7 +27,7 @@ import json
 import logging
 import signal
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink2
@@ -109,8 +109,13 @@ class _Link:
     peer: tuple[str, int] | None = None
     last_actuator: ActuatorOutputs | None = None
     last_actuator_wall_s: float = 0.0
-    answered: asyncio.Event = field(default_factory=asyncio.Event)
+    answered: asyncio.Future[None] | None = None
     waiting_for_us: int = -1
+
+
+def _expire(fut: asyncio.Future[None]) -> None:
+    if not fut.done():
+        fut.set_exception(TimeoutError())
 
 
 class PlantServer:
@@ -172,7 +177,8 @@ class PlantServer:
         link.last_actuator = out
         link.last_actuator_wall_s = time.monotonic()
         if out.timestamp_us >= link.waiting_for_us:
-            link.answered.set()
+            if link.answered is not None and not link.answered.done():
+                link.answered.set_result(None)
         else:
             self.counters.stale_actuators += 1
 
@@ -238,7 +244,8 @@ class PlantServer:
         """Ask the loop to end after the current step."""
         self._stopping = True
         self._peer_known.set()
-        self._link.answered.set()
+        if self._link.answered is not None and not self._link.answered.done():
+            self._link.answered.set_result(None)
 
     async def _run(self, wall: WallClock) -> None:
         cfg = self.config
@@ -248,15 +255,19 @@ class PlantServer:
         controller_present = True
         pace_origin_wall_us = wall.now_us()
         pace_origin_sim_us = self.state.time_us
+        loop = asyncio.get_running_loop()
         while not self._stopping and (end_us is None or self.state.time_us < end_us):
             state = self.state
-            link.answered.clear()
+            answered: asyncio.Future[None] = loop.create_future()
+            link.answered = answered
             link.waiting_for_us = state.time_us
             self._publish(state)
             lockstep = link.last_actuator is None or link.last_actuator.lockstep
             if lockstep and controller_present:
+                # a bare future and one timer per step: asyncio.wait_for would create a task each step
+                timer = loop.call_later(cfg.actuator_timeout_s, _expire, answered)
                 try:
-                    await asyncio.wait_for(link.answered.wait(), cfg.actuator_timeout_s)
+                    await answered
                 except TimeoutError:
                     self.counters.lockstep_timeouts += 1
                     self.counters.controller_losses += 1
@@ -268,6 +279,8 @@ class PlantServer:
                     )
                     link.last_actuator = None
                     pace_origin_wall_us, pace_origin_sim_us = wall.now_us(), state.time_us
+                finally:
+                    timer.cancel()
             elif not controller_present and link.last_actuator is not None:
                 controller_present = True  # it answered again: back to lockstep
                 pace_origin_wall_us, pace_origin_sim_us = wall.now_us(), state.time_us
