@@ -310,6 +310,28 @@ class FlightController:
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(self._stop.wait(), 1.0)
 
+    async def _status_task(self) -> None:
+        """One progress line per wall second (also what the integration tests watch)."""
+        while not self._stop.is_set():
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._stop.wait(), 1.0)
+            if self._t0_us is None:
+                continue
+            state = self._state()
+            armed = self._att_sp is not None
+            if state is None:
+                where = "no estimate"
+            else:
+                x, y, z = state.pos_enu_m
+                where = f"pos_enu=({x:.2f}, {y:.2f}, {z:.2f}) m"
+            log.info(
+                "status t=%.1f s %s %s p99 %.0f µs",
+                (self._sensor_time_us - self._t0_us) / 1e6,
+                "armed" if armed else "disarmed",
+                where,
+                self.health.percentile_us(0.99),
+            )
+
     async def _watchdog_task(self) -> None:
         while not self._stop.is_set():
             with contextlib.suppress(TimeoutError):
@@ -350,6 +372,7 @@ class FlightController:
                 tg.create_task(self._control_task(), name="control")
                 tg.create_task(self._heartbeat_task(), name="sim-heartbeat")
                 tg.create_task(self._watchdog_task(), name="sim-watchdog")
+                tg.create_task(self._status_task(), name="status")
         finally:
             transport.close()
             if isinstance(self.clock, WallClock):
