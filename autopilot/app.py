@@ -36,7 +36,7 @@ from autopilot.commander import ScriptedCommander, ScriptItem
 from autopilot.control.cascade import Cascade, InvalidSetpointError
 from autopilot.estimation import Estimator
 from autopilot.health import LoopHealth
-from autopilot.mavlink.codec import MavlinkCodec
+from autopilot.mavlink.codec import MavlinkCodec, peek_msgid
 from autopilot.mavlink.hil import (
     HilDecodeError,
     decode_hil_gps,
@@ -50,6 +50,7 @@ from autopilot.params import ParamStore
 log = logging.getLogger("autopilot")
 
 _WATCHDOG_PERIOD_S = 0.02
+_HIL_STATE_QUATERNION_ID = mavlink2.MAVLINK_MSG_ID_HIL_STATE_QUATERNION
 _DT_CLAMP = (0.2, 5.0)  # position-loop dt is clamped to this multiple range of its nominal period (PX4 style)
 
 
@@ -131,6 +132,8 @@ class FlightController:
         self._sensor_time_us = 0
         self._t0_us: int | None = None
         self._truth: GroundTruth | None = None
+        self._truth_raw: bytes | None = None
+        self._estimate_ready = False
         self._truth_origin: tuple[float, float, float] | None = None
         self._att_sp: AttitudeSetpoint | None = None
         self._last_pos_us: int | None = None
@@ -146,6 +149,11 @@ class FlightController:
         if self._sim_lost:
             self._sim_lost = False
             log.warning("simulator is back")
+        if peek_msgid(data) == _HIL_STATE_QUATERNION_ID:
+            # ground truth: decoded only when something reads it (ground-truth mode, flight log)
+            self.counters.truth_messages += 1
+            self._truth_raw = data
+            return
         for msg in self.codec.decode_datagram(data):
             kind = msg.get_type()
             try:
@@ -176,6 +184,7 @@ class FlightController:
                 t_us / 1e6,
             )
             self.estimator.reset()
+            self._estimate_ready = False
             self.cascade.position.reset()
             self._att_sp = None
             self._t0_us = t_us
@@ -208,8 +217,20 @@ class FlightController:
 
     # --- state ---------------------------------------------------------------------------------
 
+    def _latest_truth(self) -> GroundTruth | None:
+        raw = self._truth_raw
+        if raw is not None:
+            self._truth_raw = None
+            for msg in self.codec.decode_datagram(raw):
+                try:
+                    self._truth = decode_hil_state_quaternion(msg)
+                except HilDecodeError as exc:
+                    self.counters.rejected_messages += 1
+                    log.debug("rejected HIL_STATE_QUATERNION: %s", exc)
+        return self._truth
+
     def _truth_state(self) -> VehicleState | None:
-        truth = self._truth
+        truth = self._latest_truth()
         if truth is None:
             return None
         if self._truth_origin is None:
@@ -226,9 +247,12 @@ class FlightController:
     def _state(self) -> VehicleState | None:
         if self.config.ground_truth:
             return self._truth_state()
-        status = self.estimator.status()
-        if not (status.attitude_initialised and status.position_initialised):
-            return None
+        if not self._estimate_ready:
+            # the full status snapshot is costly; once aligned, the estimator stays aligned until reset
+            status = self.estimator.status()
+            self._estimate_ready = status.attitude_initialised and status.position_initialised
+            if not self._estimate_ready:
+                return None
         return self.estimator.state()
 
     # --- control -------------------------------------------------------------------------------
@@ -265,7 +289,7 @@ class FlightController:
             self._log_row(now_us, state, sp.pos_enu_m or (math.nan, math.nan, math.nan))
 
     def _log_row(self, now_us: int, state: VehicleState, sp_pos: tuple[float, float, float]) -> None:
-        truth = self._truth
+        truth = self._latest_truth()
         tr = (
             (truth.lat_deg, truth.lon_deg, truth.alt_amsl_m, *truth.q_enu_flu)
             if truth is not None

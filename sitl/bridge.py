@@ -205,11 +205,13 @@ class PlantServer:
             accel_flu_m_s2=state.specific_force_flu_m_s2,
         )
 
-    def _publish(self, state: PlantState) -> None:
+    def _publish_sensors(self, state: PlantState) -> None:
         readings = self.sensors.sample(state)
         if readings.gps is not None:
             self._send(encode_hil_gps(self.codec, readings.gps))
         self._send(encode_hil_sensor(self.codec, readings.imu, readings.mag, readings.baro))
+
+    def _publish_truth(self, state: PlantState) -> None:
         self._send(encode_hil_state_quaternion(self.codec, self._truth(state)))
 
     def _rotor_command(self) -> tuple[float, float, float, float]:
@@ -261,7 +263,9 @@ class PlantServer:
             answered: asyncio.Future[None] = loop.create_future()
             link.answered = answered
             link.waiting_for_us = state.time_us
-            self._publish(state)
+            # sensors first: the controller works on them while the plant packs the ground truth
+            self._publish_sensors(state)
+            self._publish_truth(state)
             lockstep = link.last_actuator is None or link.last_actuator.lockstep
             if lockstep and controller_present:
                 # a bare future and one timer per step: asyncio.wait_for would create a task each step

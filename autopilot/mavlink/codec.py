@@ -36,6 +36,31 @@ class CodecStats:
     messages_out: int = 0
 
 
+_V2_MARKER = 0xFD
+_V2_HEADER_LEN = 10
+_V2_CRC_LEN = 2
+_V2_SIGNATURE_LEN = 13
+_V2_SIGNED = 0x01
+
+
+def _single_v2_frame(data: bytes) -> bool:
+    """True when ``data`` is exactly one MAVLink 2 frame by its own length field."""
+    if len(data) < _V2_HEADER_LEN + _V2_CRC_LEN or data[0] != _V2_MARKER:
+        return False
+    expected = _V2_HEADER_LEN + data[1] + _V2_CRC_LEN + (_V2_SIGNATURE_LEN if data[2] & _V2_SIGNED else 0)
+    return len(data) == expected
+
+
+def peek_msgid(data: bytes) -> int | None:
+    """Message id of a datagram holding exactly one MAVLink 2 frame, without decoding (None otherwise).
+
+    Lets a link skip decoding messages nobody reads right now (they are decoded when read).
+    """
+    if not _single_v2_frame(data):
+        return None
+    return data[7] | (data[8] << 8) | (data[9] << 16)
+
+
 class MavlinkCodec:
     """Encoder and per-datagram decoder for one local identity (system id, component id)."""
 
@@ -76,6 +101,17 @@ class MavlinkCodec:
         mav = self._mav
         stats = self.stats
         stats.datagrams_in += 1
+        if _single_v2_frame(data):
+            # the common case (one MAVLink 2 frame per datagram): pymavlink's frame decoder directly,
+            # without the byte-stream reassembly of parse_buffer; it still checks CRC and signature
+            try:
+                msg = mav.decode(bytearray(data))
+            except Exception:  # pymavlink raises assorted error types on hostile input
+                stats.bad_datagrams += 1
+                stats.bad_frames += 1
+                return []
+            stats.messages_in += 1
+            return [msg]
         # one datagram, one parse: a partial frame left by the previous datagram is discarded
         mav.buf = bytearray()
         mav.buf_index = 0

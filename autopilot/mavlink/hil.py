@@ -52,7 +52,9 @@ class HilDecodeError(ValueError):
 
 
 def _finite(*values: float) -> bool:
-    return all(math.isfinite(v) for v in values)
+    # x − x is 0.0 for finite x and NaN for NaN/±Inf; one sum checks them all
+    total = sum(values)
+    return total - total == 0.0
 
 
 # --- sensors ---------------------------------------------------------------------------------------
