@@ -13,8 +13,11 @@ process noise ``σ_g² dt`` (angle random walk) and ``σ_bg² dt`` (bias random 
 Measurements, each an innovation ``y`` with Jacobian ``H = ∂y/∂(δθ, δb_g)``:
 
 * gravity direction: ``y = f/|f| − R̂ᵀ ẑ``, ``H = [[R̂ᵀẑ]×, 0]`` (first order in δθ);
-* magnetic heading (tilt-compensated, only yaw is corrected): ``y = wrap(ψ_ref − ψ(R̂ m))``,
-  ``H = [R̂₃, 0]`` with ``R̂₃`` the third row of ``R̂`` (the world-z part of ``R̂ δθ``);
+* magnetic heading (tilt-compensated): ``y = wrap(ψ_ref − ψ(R̂ m))``. For a world-frame error
+  ``e = R̂ δθ`` it moves by ``e_z − (B_z/B_h²)(B_x e_x + B_y e_y)``: the tilt term (twice the tilt at
+  64° dip) is why tilt is a *consider* state of this update — it enters the innovation covariance
+  and gain, but the gain is restricted to rotation about world vertical (Schmidt update), so the
+  magnetometer only ever corrects yaw and yaw-rate bias;
 * GPS-velocity tilt aiding: the acceleration residual ``d = (Δv_imu − Δv_gps)/T`` [m/s², ENU] of
   the accelerometer rotated with ``R̂`` against GPS over ``T``: ``d ≈ R̂ [f̄]× δθ``.
 
@@ -49,7 +52,7 @@ from autopilot.rotation import (
 _ZERO3: Vec3 = (0.0, 0.0, 0.0)
 _SMALL_ANGLE_RAD = 1e-9
 _MIN_ALIGN_NORM = 1e-6
-"""Vectors shorter than this (after normalisation of the inputs) make the TRIAD alignment degenerate."""
+"""TRIAD is degenerate when ``|u × m|`` (unit vectors) falls below this: field along "up"."""
 
 
 def _unit(v: Vec3) -> Vec3 | None:
@@ -78,11 +81,13 @@ def align_triad(accel_flu_m_s2: Vec3, mag_flu_gauss: Vec3, mag_ref_enu_gauss: Ve
     m_w = _unit(mag_ref_enu_gauss)
     if t1 is None or m_b is None or m_w is None:
         return None
-    t2 = _unit(cross(t1, m_b))
-    w2 = _unit((-m_w[1], m_w[0], 0.0))  # ẑ × m_ref
-    if t2 is None or w2 is None:
+    c_b = cross(t1, m_b)
+    c_w: Vec3 = (-m_w[1], m_w[0], 0.0)  # ẑ × m_ref
+    if math.hypot(*c_b) < _MIN_ALIGN_NORM or math.hypot(*c_w) < _MIN_ALIGN_NORM:
         return None
-    if math.hypot(m_w[0], m_w[1]) < _MIN_ALIGN_NORM:
+    t2 = _unit(c_b)
+    w2 = _unit(c_w)
+    if t2 is None or w2 is None:
         return None
     t3 = cross(t1, t2)
     w1: Vec3 = (0.0, 0.0, 1.0)
@@ -113,8 +118,8 @@ class AttitudeMekf:
         "_H1",
         "_H3",
         "_H3t",
+        "_I6",
         "_Q",
-        "_R1",
         "_R3",
         "_bias",
         "_cfg",
@@ -122,7 +127,6 @@ class AttitudeMekf:
         "_kf",
         "_q",
         "_rate",
-        "_z1",
         "_z3",
         "initialised",
     )
@@ -135,10 +139,9 @@ class AttitudeMekf:
         self._H3: FloatArray = np.zeros((3, 6))
         self._H3t: FloatArray = np.zeros((3, 6))
         self._H1: FloatArray = np.zeros((1, 6))
+        self._I6: FloatArray = np.eye(6)
         self._R3: FloatArray = np.zeros((3, 3))
-        self._R1: FloatArray = np.zeros((1, 1))
         self._z3: FloatArray = np.zeros((3, 1))
-        self._z1: FloatArray = np.zeros((1, 1))
         self._dt_cached_s = -1.0
         self._q: Quat = QUAT_IDENTITY
         self._bias: Vec3 = _ZERO3
@@ -220,6 +223,10 @@ class AttitudeMekf:
         self._widen(self._cfg.init_tilt_std_rad, vertical=False)
         return True
 
+    def widen_tilt(self) -> None:
+        """Add ``init_tilt_std_rad²`` of roll/pitch variance (a gate kept rejecting tilt updates)."""
+        self._widen(self._cfg.init_tilt_std_rad, vertical=False)
+
     def realign_heading(self, heading_error_rad: float) -> None:
         """Turn the estimate by ``heading_error_rad`` about world z and widen the yaw covariance to
         ``init_yaw_std_rad`` (magnetometer re-alignment)."""
@@ -229,7 +236,7 @@ class AttitudeMekf:
     def _widen(self, std_rad: float, *, vertical: bool) -> None:
         """Add ``std_rad²`` of attitude variance about world z (``vertical``) or about the two
         horizontal axes, expressed in the body frame with ``u = R̂ᵀẑ``: ``u uᵀ`` or ``I − u uᵀ``."""
-        u = np.array(self._up_in_body())
+        u = self._up_in_body_array()
         block = np.outer(u, u)
         if not vertical:
             block = np.eye(3) - block
@@ -301,6 +308,10 @@ class AttitudeMekf:
         w, x, y, z = self._q
         return (2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
 
+    def _up_in_body_array(self) -> FloatArray:
+        """:meth:`_up_in_body` as a numpy vector."""
+        return np.array(self._up_in_body())
+
     def fuse_gravity(self, accel_flu_m_s2: Vec3, sigma_rad: float, gate_sigma: float) -> UpdateResult | None:
         """Fuse the specific-force direction as "up" with 1σ ``sigma_rad`` per axis.
 
@@ -326,6 +337,13 @@ class AttitudeMekf:
     ) -> UpdateResult | None:
         """Fuse the tilt-compensated magnetic heading against the reference field's heading.
 
+        A Schmidt ("consider") update: the innovation covariance and gain use the full Jacobian,
+        tilt coupling included, but the gain is restricted to rotation about world vertical, for
+        the attitude and the gyro bias alike, so the magnetometer corrects yaw and yaw-rate bias
+        only and never tilts the attitude. The covariance update is Joseph form, which holds for any
+        gain. (filterpy's ``update`` always applies the optimal gain, so this one update is written
+        out on the filter's ``x`` and ``P``.)
+
         Args:
             mag_flu_gauss: measured field [gauss, FLU].
             ref_heading_rad: ``atan2(B_north, B_east)`` of the reference field [rad, ENU].
@@ -336,19 +354,35 @@ class AttitudeMekf:
         """
         c = self._cfg
         m_w = quat_rotate(self._q, mag_flu_gauss)
-        horizontal = math.hypot(m_w[0], m_w[1])
-        if not horizontal > 0.0:
+        h_sq = m_w[0] * m_w[0] + m_w[1] * m_w[1]
+        if not h_sq > 0.0:
             return None
-        sigma = max(c.mag_noise_gauss / horizontal, c.mag_heading_noise_min_rad)
-        h1, h2, h3 = self._up_in_body()
-        self._z1[0, 0] = wrap_pi(ref_heading_rad - math.atan2(m_w[1], m_w[0]))
+        sigma = max(c.mag_noise_gauss / math.sqrt(h_sq), c.mag_heading_noise_min_rad)
+        r_var = sigma * sigma
+        y = wrap_pi(ref_heading_rad - math.atan2(m_w[1], m_w[0]))
+        # world-frame Jacobian of the heading: (−B_z B_x/B_h², −B_z B_y/B_h², 1); body: times R̂
+        R = quat_to_matrix(self._q)
+        a, b = -m_w[2] * m_w[0] / h_sq, -m_w[2] * m_w[1] / h_sq
         H = self._H1
-        H[0, 0], H[0, 1], H[0, 2] = h1, h2, h3
-        self._R1[0, 0] = sigma * sigma
-        result = gated_update(self._kf, self._z1, H, self._R1, gate_sigma)
-        if result.accepted:
-            self._inject()
-        return result
+        H[0, 0] = a * R[0] + b * R[3] + R[6]
+        H[0, 1] = a * R[1] + b * R[4] + R[7]
+        H[0, 2] = a * R[2] + b * R[5] + R[8]
+        kf = self._kf
+        P = kf.P
+        PHt = P @ H.T
+        s_var = float(H[0] @ PHt[:, 0]) + r_var
+        ratio = abs(y) / math.sqrt(s_var)
+        if not ratio <= gate_sigma:
+            return UpdateResult(False, (y,), ratio)
+        K = PHt / s_var
+        u = self._up_in_body_array()
+        K[0:3, 0] = u * float(u @ K[0:3, 0])
+        K[3:6, 0] = u * float(u @ K[3:6, 0])
+        I_KH = self._I6 - K @ H
+        kf.P = I_KH @ P @ I_KH.T + r_var * (K @ K.T)
+        kf.x = K * y
+        self._inject()
+        return UpdateResult(True, (y,), ratio)
 
     def fuse_tilt_aid(
         self, residual_enu_m_s2: Vec3, mean_accel_flu_m_s2: Vec3, sigma_m_s2: float, gate_sigma: float

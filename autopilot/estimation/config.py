@@ -28,8 +28,13 @@ class EstimatorConfig:
         gyro_noise_density_rad_s_sqrt_hz: gyro white noise [rad/s/√Hz] (angle random walk).
         gyro_bias_rw_rad_s2_sqrt_hz: gyro bias random walk [rad/s²/√Hz].
         gyro_bias_limit_rad_s: the bias estimate is clipped to ±this per axis [rad/s].
-        accel_dir_noise_rad: 1σ of the specific-force direction as a measurement of "up" in steady
-            flight, per fused sample [rad] (covers sensor noise, vibration and hover wobble).
+        accel_dir_noise_rad: 1σ of the specific-force direction as a measurement of "up" per fused
+            sample while GPS shows the vehicle is not accelerating [rad] (covers sensor noise,
+            vibration and hover wobble; the sensor alone is ≈ 0.003 rad).
+        accel_dir_noise_unaided_rad: the same without a recent GPS acceleration [rad]. Far larger on
+            purpose: a multirotor's accelerometer points along its thrust, not gravity, whenever it
+            accelerates, and ``||f| − g|`` hardly shows a banked turn, so without GPS the
+            accelerometer may only trim slow gyro drift (0.3 rad at 50 Hz ≈ 0.04 rad per second).
         accel_manoeuvre_noise_gain: extra direction σ per unit of manoeuvre ratio ``e/g`` [rad/rad],
             where ``e`` [m/s²] is the estimated non-gravitational acceleration (see ``accel_gate_m_s2``).
         accel_gate_m_s2: no gravity update while the manoeuvre estimate ``e = max(||f| − g|, |a_gps,h|)``
@@ -52,6 +57,8 @@ class EstimatorConfig:
         tilt_aid_window_s: span of the delta-velocity comparison (IMU vs. GPS) [s].
         tilt_aid_extra_noise_m_s2: σ added to the delta-velocity acceleration residual for timing
             misalignment and model error [m/s²].
+        tilt_aid_reset_timeout_us: after this long with every tilt-aiding update rejected [µs], the
+            tilt covariance is widened by ``init_tilt_std_rad`` so the next one can correct the error.
         tilt_aid_max_span_s: a window longer than this (a GPS gap) is dropped, not fused; the GPS
             acceleration used by the manoeuvre gate also expires after this long [s].
 
@@ -74,6 +81,9 @@ class EstimatorConfig:
             stale; a younger one is propagated to the filter time with the IMU delta-velocity [s].
         gps_reset_timeout_us: after this long with every GPS position (or every velocity) rejected
             [µs], position and velocity are reset to GPS (a lasting jump is a new truth, not an outlier).
+        gps_outage_reset_s: when a fix arrives more than this after the previous valid one (an
+            outage, during which dead reckoning may have drifted beyond what the covariance says) and
+            fails the gate, position and velocity are reset to it at once [s].
         init_vel_std_m_s: 1σ of the velocity at the GPS alignment [m/s].
         init_accel_bias_std_m_s2: 1σ of the unknown turn-on accel bias along body z [m/s²].
         init_baro_offset_std_m: 1σ of the baro offset at alignment [m].
@@ -95,7 +105,8 @@ class EstimatorConfig:
     gyro_bias_rw_rad_s2_sqrt_hz: float = 4.0e-5
     gyro_bias_limit_rad_s: float = 0.2
     accel_dir_noise_rad: float = 0.03
-    accel_manoeuvre_noise_gain: float = 4.0
+    accel_dir_noise_unaided_rad: float = 0.3
+    accel_manoeuvre_noise_gain: float = 10.0
     accel_gate_m_s2: float = 2.5
     mag_noise_gauss: float = 0.002
     mag_heading_noise_min_rad: float = 0.02
@@ -109,6 +120,7 @@ class EstimatorConfig:
     tilt_aid_window_s: float = 0.5
     tilt_aid_extra_noise_m_s2: float = 0.05
     tilt_aid_max_span_s: float = 1.0
+    tilt_aid_reset_timeout_us: int = 2_000_000
     # position / velocity
     accel_noise_density_m_s2_sqrt_hz: float = 2.0e-3
     vel_process_noise_m_s2_sqrt_hz: float = 0.05
@@ -122,6 +134,7 @@ class EstimatorConfig:
     gps_min_fix_type: int = 3
     gps_latency_max_s: float = 0.5
     gps_reset_timeout_us: int = 5_000_000
+    gps_outage_reset_s: float = 2.0
     init_vel_std_m_s: float = 0.5
     init_accel_bias_std_m_s2: float = 0.2
     init_baro_offset_std_m: float = 0.5
@@ -141,6 +154,7 @@ class EstimatorConfig:
             "gyro_bias_rw_rad_s2_sqrt_hz",
             "gyro_bias_limit_rad_s",
             "accel_dir_noise_rad",
+            "accel_dir_noise_unaided_rad",
             "accel_gate_m_s2",
             "mag_heading_noise_min_rad",
             "mag_strength_gate_frac",
@@ -151,6 +165,7 @@ class EstimatorConfig:
             "init_gyro_bias_std_rad_s",
             "tilt_aid_window_s",
             "tilt_aid_max_span_s",
+            "tilt_aid_reset_timeout_us",
             "gps_latency_max_s",
             "accel_noise_density_m_s2_sqrt_hz",
             "accel_bias_rw_m_s3_sqrt_hz",
@@ -161,6 +176,7 @@ class EstimatorConfig:
             "gps_epv_floor_m",
             "gps_vel_noise_m_s",
             "gps_reset_timeout_us",
+            "gps_outage_reset_s",
             "init_vel_std_m_s",
             "init_accel_bias_std_m_s2",
             "init_baro_offset_std_m",

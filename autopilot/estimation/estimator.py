@@ -1,8 +1,9 @@
 """The estimator: sensor samples in, :class:`~autopilot.messages.VehicleState` out.
 
 Pure: no clock, no I/O. Time enters only as the samples' ``timestamp_us``; the filter time is that of
-the last IMU sample, and mag/baro/GPS samples are fused at the filter time they arrive at (no
-delayed-measurement buffer: the plant's sensors have no latency to compensate).
+the last IMU sample. Magnetometer and baro samples are fused at the filter time they arrive at; a GPS
+fix is first carried from its own timestamp to the filter time with the IMU's delta-velocity
+history (so delivery latency up to ``gps_latency_max_s`` costs little), not by re-running the filter.
 
 Wiring (each arrow is a filterpy predict or update):
 
@@ -18,7 +19,13 @@ Wiring (each arrow is a filterpy predict or update):
   updates of the position KF; and every ``tilt_aid_window_s`` the IMU-vs-GPS delta-velocity residual
   as a tilt measurement of the MEKF (what makes tilt observable while manoeuvring).
 
-The origin is set with :meth:`Estimator.set_origin` or, failing that, taken from the first fix.
+Every gate has a way out: a sensor rejected for longer than its timeout re-aligns its part of the
+state (tilt to the accelerometer, yaw to the magnetometer, position/velocity to GPS, or a widened
+tilt covariance for the tilt aiding), so an error the gate let grow cannot lock itself in.
+
+The origin is set with :meth:`Estimator.set_origin` or, failing that, taken from the first fix. Until
+one is known the magnetic reference is the field at ``mag_reference_*`` (the SITL home); when the
+origin arrives, the attitude is turned by the change in reference declination.
 """
 
 from __future__ import annotations
@@ -81,6 +88,7 @@ class _Book:
     gps_no_fix: int = 0
     gps_stale: int = 0
     accel_resets: int = 0
+    tilt_aid_resets: int = 0
     mag_resets: int = 0
     gps_resets: int = 0
     imu_invalid: int = 0
@@ -101,6 +109,7 @@ class Estimator:
         "_a_kin_t_us",
         "_accel_reject_since_us",
         "_aid_c0",
+        "_aid_reject_since_us",
         "_aid_t0_us",
         "_aid_v0_enu",
         "_att",
@@ -110,6 +119,7 @@ class Estimator:
         "_baro_sum_m",
         "_book",
         "_cfg",
+        "_gps_last_valid_us",
         "_gps_pos_reject_since_us",
         "_gps_vel_reject_since_us",
         "_hist",
@@ -157,12 +167,14 @@ class Estimator:
         self._baro_n = 0
         self._baro_offset_pending = False
         self._gps_pos_reject_since_us: int | None = None
+        self._gps_last_valid_us: int | None = None
         self._gps_vel_reject_since_us: int | None = None
         self._accel_reject_since_us: int | None = None
         self._mag_reject_since_us: int | None = None
         self._a_kin_h_m_s2 = 0.0
         self._a_kin_t_us: int | None = None
         self._aid_t0_us: int | None = None
+        self._aid_reject_since_us: int | None = None
         self._aid_c0: Integrals | None = None
         self._aid_v0_enu: Vec3 = _ZERO3
 
@@ -332,10 +344,13 @@ class Estimator:
         t_kin = self._a_kin_t_us
         if t_kin is not None and (t_us - t_kin) * 1e-6 <= cfg.tilt_aid_max_span_s:
             manoeuvre = max(manoeuvre, self._a_kin_h_m_s2)
+            base = cfg.accel_dir_noise_rad
+        else:
+            base = cfg.accel_dir_noise_unaided_rad
         if manoeuvre > cfg.accel_gate_m_s2:
             book.accel_skipped_manoeuvre += 1
             return
-        sigma = cfg.accel_dir_noise_rad + cfg.accel_manoeuvre_noise_gain * manoeuvre / _G
+        sigma = base + cfg.accel_manoeuvre_noise_gain * manoeuvre / _G
         result = self._att.fuse_gravity(accel_flu, sigma, cfg.innovation_gate_sigma)
         if result is None:
             return
@@ -491,6 +506,7 @@ class Estimator:
                 offset, self._baro_offset_pending = 0.0, True
             pos.initialise(pos_enu, gps_vel_enu, offset, std_h, std_v)
             self._hist.clear(t_now)
+            self._gps_last_valid_us = t_gps
             self._gps_pos_reject_since_us = self._gps_vel_reject_since_us = None
             self._aid_t0_us = None
             return
@@ -498,6 +514,9 @@ class Estimator:
         if c_gps is None:
             book.gps_stale += 1
             return
+        last_valid = self._gps_last_valid_us
+        self._gps_last_valid_us = t_gps
+        after_outage = last_valid is not None and (t_gps - last_valid) * 1e-6 > cfg.gps_outage_reset_s
         # propagate the fix from its timestamp to the filter time with the IMU's delta-velocity
         c_now = self._hist.latest
         dvx, dvy, dvz = c_now[0] - c_gps[0], c_now[1] - c_gps[1], c_now[2] - c_gps[2]
@@ -521,16 +540,17 @@ class Estimator:
             self._gps_vel_reject_since_us = t_gps
         timeout = cfg.gps_reset_timeout_us
         pos_since, vel_since = self._gps_pos_reject_since_us, self._gps_vel_reject_since_us
-        if (pos_since is not None and t_gps - pos_since >= timeout) or (
-            vel_since is not None and t_gps - vel_since >= timeout
+        rejected = not (res_pos.accepted and res_vel.accepted)
+        if (
+            (pos_since is not None and t_gps - pos_since >= timeout)
+            or (vel_since is not None and t_gps - vel_since >= timeout)
+            or (after_outage and rejected)
         ):
             pos.reset_to_gps(pos_enu, vel_enu, std_h, std_v, cfg.gps_vel_noise_m_s)
             book.gps_resets += 1
             self._gps_pos_reject_since_us = self._gps_vel_reject_since_us = None
-        if res_vel.accepted:
-            self._tilt_aid(t_gps, c_gps, gps_vel_enu)
-        else:
-            self._aid_t0_us = None
+        # independent of the position filter's velocity (and of its gate): its own gate decides
+        self._tilt_aid(t_gps, c_gps, gps_vel_enu)
 
     def _record_gps(self, res_pos: UpdateResult, res_vel: UpdateResult) -> None:
         book = self._book
@@ -585,8 +605,16 @@ class Estimator:
         book.tilt_aid_test_ratio = result.test_ratio
         if result.accepted:
             book.tilt_aid_fused += 1
-        else:
-            book.tilt_aid_rejected += 1
+            self._aid_reject_since_us = None
+            return
+        book.tilt_aid_rejected += 1
+        since = self._aid_reject_since_us
+        if since is None:
+            self._aid_reject_since_us = t_gps_us
+        elif t_gps_us - since >= cfg.tilt_aid_reset_timeout_us:
+            self._att.widen_tilt()
+            book.tilt_aid_resets += 1
+            self._aid_reject_since_us = None
 
     def _start_tilt_aid(self, t_gps_us: int, c_gps: Integrals, gps_vel_enu: Vec3) -> None:
         self._aid_t0_us = t_gps_us

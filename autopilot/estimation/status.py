@@ -48,6 +48,7 @@ class EstimatorStatus:
         gps_stale: fixes dropped for a timestamp older than ``gps_latency_max_s``.
         accel_resets, mag_resets, gps_resets: re-alignments after a lasting rejection (roll/pitch to
             the accelerometer, yaw to the magnetometer, position and velocity to GPS).
+        tilt_aid_resets: tilt covariance widenings after a lasting tilt-aiding rejection.
         imu_invalid, mag_invalid, baro_invalid, gps_invalid: samples refused for NaN/Inf (or, for
             the IMU, a timestamp that did not advance; for the baro, a pressure ≤ 0).
     """
@@ -92,6 +93,7 @@ class EstimatorStatus:
     gps_no_fix: int = 0
     gps_stale: int = 0
     accel_resets: int = 0
+    tilt_aid_resets: int = 0
     mag_resets: int = 0
     gps_resets: int = 0
     imu_invalid: int = 0
