@@ -374,6 +374,9 @@ class FlightController:
         self.exit_reason = self.exit_reason or "stopped"
         self._stop.set()
         self._first_sensor.set()
+        if isinstance(self.clock, LockstepClock):
+            # simulated time may never advance again (the simulator is stopping too): wake the loop
+            self.clock.reset(self.clock.now_us())
 
     async def run(self) -> None:
         """Open the simulator link and run the tasks until stopped or the duration is reached."""

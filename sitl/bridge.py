@@ -179,7 +179,7 @@ class PlantServer:
         if out.timestamp_us >= link.waiting_for_us:
             if link.answered is not None and not link.answered.done():
                 link.answered.set_result(None)
-        else:
+        elif out.lockstep:  # a free-running (wall-clock) controller answers no particular step
             self.counters.stale_actuators += 1
 
     def _send(self, msg: MAVLinkMessage, addr: tuple[str, int] | None = None) -> None:

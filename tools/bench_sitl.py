@@ -1,0 +1,506 @@
+"""Benchmark of the two-process SITL: lockstep closed-loop speed and real-time loop health.
+
+Run: ``python tools/bench_sitl.py [--lockstep-seconds S] [--realtime-seconds D] [--frame x|+] [--json FILE]``
+
+Both figures come from real runs of the two console programs, ``python -m sitl.cli plant`` and
+``python -m autopilot.cli``, talking UDP on 127.0.0.1, printed side by side with their targets.
+
+**Lockstep speed** (plant ``--speed-factor 0`` with default sensor noise; autopilot ``--clock lockstep``
+at 250 Hz on its estimator, script ``0:0,0,10``). Interpreter start-up and imports take seconds and must
+not count, so the wall time of a run is taken *inside* the autopilot's life: from the moment its stderr
+says ``simulator link …`` (logged just before its tasks start; the plant starts stepping on the first
+HEARTBEAT that follows) to the moment it says ``exit (…)`` (logged when the run ends, before it writes
+its logs). A reader thread stamps each line with ``time.monotonic()`` when it arrives through the pipe
+(the programs' logging flushes every line). Simulated time over the same span is ``sim_time_s`` of the
+autopilot's summary.json (first to last HIL_SENSOR). Two runs are made, a short one (10 s, or S/3 if
+S < 30) and a long one (S s); the reported speed is the *marginal* one,
+``(sim_long − sim_short) / (wall_long − wall_short)``, which also cancels whatever constant remains in
+the window (UDP handshake, estimator start, first-call warm-up). Each single run's own ratio is shown too.
+
+**Real time** (plant ``--speed-factor 1`` with ``--step-us`` = one control period; autopilot
+``--clock wall --rate R`` for D simulated ≈ wall seconds, hovering at 10 m): tick lateness p50/p99/max and
+overruns/stalls come from the autopilot's summary.json (``loop_health``).
+
+**CPU use** of each process is (user + system CPU seconds) / wall seconds over the same window as above,
+read from ``/proc/<pid>/stat`` at the two marker lines (so start-up and log writing are excluded). Should
+a process already be gone at the exit line, its whole-life ``os.wait4`` rusage is used instead and the
+figure is flagged with ``*``. 1.00 = one core fully busy.
+
+Every child is started with ``sys.executable`` from the repository root, bound to 127.0.0.1 (the plant
+with ``--port 0``; its ``plant listening on HOST:PORT`` line is awaited, no fixed sleeps), every wait has
+a timeout, and every child is terminated (SIGTERM, then SIGKILL) in ``finally``. The plant gets a
+``--duration`` 2 s beyond the autopilot's as a backstop and is stopped with SIGTERM once the autopilot
+has exited. The final true altitude (``truth_z_enu_m`` of the last flight.csv row) is shown as a sanity
+check that the vehicle was hovering.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import contextlib
+import json
+import os
+import queue
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from types import FrameType
+from typing import IO, Any
+
+REPO = Path(__file__).resolve().parent.parent
+TARGET_LOCKSTEP_X = 25.0  # simulated seconds per wall second
+TARGET_P99_US_250 = 300.0  # tick lateness p99 at 250 Hz in real time
+SCRIPT = "0:0,0,10"
+START_MARK = "simulator link"
+END_MARK = "exit ("
+STARTUP_TIMEOUT_S = 60.0  # interpreter start + imports of one process
+STOP_TIMEOUT_S = 10.0  # SIGTERM → exit (the autopilot writes flight.csv on the way out)
+PLANT_MARGIN_S = 2.0  # the plant's --duration beyond the autopilot's
+_CLK_TCK = os.sysconf("SC_CLK_TCK")
+
+
+class BenchError(RuntimeError):
+    """A run failed (timeout, early exit, missing output); the message says which and shows stderr."""
+
+
+def proc_cpu_s(pid: int) -> float | None:
+    """User + system CPU seconds of ``pid`` from ``/proc/<pid>/stat`` (None once it is gone)."""
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text(encoding="ascii", errors="replace")
+    except OSError:
+        return None
+    fields = text.rpartition(")")[2].split()  # fields[0] is field 3 (state); utime/stime are 14/15
+    return (int(fields[11]) + int(fields[12])) / _CLK_TCK
+
+
+@dataclass(slots=True)
+class Mark:
+    """A stderr line seen: when, and the CPU seconds of the watched processes at that moment."""
+
+    text: str
+    seen: threading.Event = field(default_factory=threading.Event)
+    t_s: float = 0.0
+    cpu_s: dict[str, float | None] = field(default_factory=dict)
+
+
+class Child:
+    """One child process: pipes drained by threads, reaped by ``os.wait4`` in a thread (for rusage).
+
+    ``Popen.wait``/``poll`` are never called (they would race the reaper for the exit status); signals
+    go through a pidfd where the platform has one, so a reaped pid can never be hit by mistake.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        cmd: list[str],
+        marks: dict[str, Mark] | None = None,
+        probe: Callable[[], dict[str, float | None]] | None = None,
+    ) -> None:
+        self.name = name
+        self.cmd = cmd
+        self.marks = marks or {}
+        self._probe = probe
+        self.stdout_lines: queue.Queue[str | None] = queue.Queue()
+        self.stderr_tail: collections.deque[str] = collections.deque(maxlen=40)
+        self.exited = threading.Event()
+        self.status: int | None = None
+        self.rusage_cpu_s: float | None = None
+        self.t_spawn_s = time.monotonic()
+        self.t_exit_s: float | None = None
+        self.popen = subprocess.Popen(
+            cmd,
+            cwd=REPO,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            encoding="utf-8",
+            errors="replace",
+        )
+        self.pid = self.popen.pid
+        self._pidfd: int | None = None
+        with contextlib.suppress(AttributeError, OSError):
+            self._pidfd = os.pidfd_open(self.pid)
+        assert self.popen.stdout is not None
+        assert self.popen.stderr is not None
+        self._threads = [
+            threading.Thread(target=self._read_stdout, args=(self.popen.stdout,), daemon=True),
+            threading.Thread(target=self._read_stderr, args=(self.popen.stderr,), daemon=True),
+            threading.Thread(target=self._reap, daemon=True),
+        ]
+        for t in self._threads:
+            t.start()
+
+    def _read_stdout(self, stream: IO[str]) -> None:
+        for line in stream:
+            self.stdout_lines.put(line.rstrip("\n"))
+        self.stdout_lines.put(None)
+
+    def _read_stderr(self, stream: IO[str]) -> None:
+        for line in stream:
+            now = time.monotonic()
+            for mark in self.marks.values():
+                if not mark.seen.is_set() and mark.text in line:
+                    mark.t_s = now
+                    if self._probe is not None:
+                        mark.cpu_s = self._probe()
+                    mark.seen.set()
+            self.stderr_tail.append(line.rstrip("\n"))
+
+    def _reap(self) -> None:
+        _, status, usage = os.wait4(self.pid, 0)
+        self.t_exit_s = time.monotonic()
+        self.rusage_cpu_s = usage.ru_utime + usage.ru_stime
+        self.status = os.waitstatus_to_exitcode(status)
+        self.popen.returncode = self.status  # Popen must not try to reap it again
+        self.exited.set()
+
+    def signal(self, sig: signal.Signals) -> None:
+        """Send ``sig`` unless the process has already been reaped."""
+        if self.exited.is_set():
+            return
+        with contextlib.suppress(ProcessLookupError, OSError):
+            if self._pidfd is not None:
+                signal.pidfd_send_signal(self._pidfd, sig)
+            else:
+                os.kill(self.pid, sig)
+
+    def wait(self, timeout_s: float) -> bool:
+        """True once the process has exited (and was reaped) within ``timeout_s``."""
+        return self.exited.wait(timeout_s)
+
+    def stop(self) -> None:
+        """SIGTERM, then SIGKILL after ``STOP_TIMEOUT_S``; always returns with the process reaped."""
+        if not self.exited.is_set():
+            self.signal(signal.SIGTERM)
+            if not self.wait(STOP_TIMEOUT_S):
+                self.signal(signal.SIGKILL)
+                self.wait(STOP_TIMEOUT_S)
+        for t in self._threads:
+            t.join(1.0)
+        if self._pidfd is not None:
+            os.close(self._pidfd)
+            self._pidfd = None
+
+    def tail(self) -> str:
+        """The last stderr lines, indented, for error messages."""
+        return "\n".join(f"    [{self.name}] {line}" for line in self.stderr_tail)
+
+
+@contextlib.contextmanager
+def children() -> Iterator[list[Child]]:
+    """A list to put children in; every one of them is stopped on the way out, whatever happens."""
+    kids: list[Child] = []
+    try:
+        yield kids
+    finally:
+        for kid in reversed(kids):
+            kid.stop()
+
+
+@dataclass(frozen=True, slots=True)
+class RunResult:
+    """One plant + autopilot run, measured over the autopilot's start→exit window."""
+
+    mode: str
+    rate_hz: int
+    duration_s: float
+    sim_s: float
+    wall_s: float
+    cpu_plant: float
+    cpu_plant_whole_life: bool
+    cpu_autopilot: float
+    cpu_autopilot_whole_life: bool
+    final_alt_m: float
+    loop_health: dict[str, Any]
+    plant: dict[str, Any]
+    autopilot_exit_reason: str
+
+    @property
+    def speed_x(self) -> float:
+        """Simulated seconds per wall second of this run alone."""
+        return self.sim_s / self.wall_s if self.wall_s > 0 else float("nan")
+
+
+def _last_truth_alt(flight_csv: Path) -> float:
+    try:
+        lines = flight_csv.read_text(encoding="utf-8").splitlines()
+        header = lines[0].split(",")
+        return float(lines[-1].split(",")[header.index("truth_z_enu_m")])
+    except (OSError, IndexError, ValueError):
+        return float("nan")
+
+
+def _read_json(path: Path, who: Child) -> dict[str, Any]:
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise BenchError(f"{who.name}: no readable {path.name} ({exc})\n{who.tail()}") from exc
+    if not isinstance(data, dict):
+        raise BenchError(f"{who.name}: {path.name} is not a JSON object")
+    return data
+
+
+def run_pair(frame: str, duration_s: float, *, realtime: bool, rate_hz: int, workdir: Path) -> RunResult:
+    """Start the plant, then the autopilot; wait for the autopilot's exit; return the measured figures."""
+    tag = f"{'rt' if realtime else 'ls'}-{rate_hz}-{duration_s:g}"
+    log_dir = workdir / tag
+    log_dir.mkdir(parents=True, exist_ok=True)
+    plant_json = log_dir / "plant.json"
+    step_us = round(1e6 / rate_hz) if realtime else 4000
+    plant_cmd = [
+        sys.executable,
+        "-m",
+        "sitl.cli",
+        "plant",
+        "--frame",
+        frame,
+        "--port",
+        "0",
+        "--speed-factor",
+        "1" if realtime else "0",
+        "--step-us",
+        str(step_us),
+        "--duration",
+        f"{duration_s + PLANT_MARGIN_S:g}",
+        "--summary-json",
+        str(plant_json),
+    ]
+    flight_timeout_s = 30.0 + (1.5 * duration_s if realtime else 3.0 * duration_s)
+    with children() as kids:
+        plant = Child("plant", plant_cmd)
+        kids.append(plant)
+        try:
+            first = plant.stdout_lines.get(timeout=STARTUP_TIMEOUT_S)
+        except queue.Empty:
+            raise BenchError(f"plant: no 'listening' line within {STARTUP_TIMEOUT_S:g} s") from None
+        if first is None or not first.startswith("plant listening on "):
+            plant.wait(STOP_TIMEOUT_S)
+            raise BenchError(f"plant: unexpected first line {first!r}\n{plant.tail()}")
+        endpoint = first.removeprefix("plant listening on ").strip()
+        if not endpoint.startswith("127.0.0.1:"):
+            raise BenchError(f"plant bound {endpoint}, not 127.0.0.1")
+        ap_cmd = [
+            sys.executable,
+            "-m",
+            "autopilot.cli",
+            "--frame",
+            frame,
+            "--sim",
+            endpoint,
+            "--script",
+            SCRIPT,
+            "--clock",
+            "wall" if realtime else "lockstep",
+            "--rate",
+            str(rate_hz),
+            "--duration",
+            f"{duration_s:g}",
+            "--log-dir",
+            str(log_dir),
+        ]
+        pids: dict[str, int] = {"plant": plant.pid}
+
+        def probe() -> dict[str, float | None]:
+            return {name: proc_cpu_s(pid) for name, pid in pids.items()}
+
+        start, end = Mark(START_MARK), Mark(END_MARK)
+        autopilot = Child("autopilot", ap_cmd, {"start": start, "end": end}, probe)
+        pids["autopilot"] = autopilot.pid
+        kids.append(autopilot)
+        if not autopilot.wait(STARTUP_TIMEOUT_S + flight_timeout_s):
+            raise BenchError(
+                f"autopilot still running after {STARTUP_TIMEOUT_S + flight_timeout_s:g} s\n"
+                f"{autopilot.tail()}\n{plant.tail()}"
+            )
+        if autopilot.status != 0 or not (start.seen.is_set() and end.seen.is_set()):
+            raise BenchError(
+                f"autopilot exited with status {autopilot.status} "
+                f"(start line seen: {start.seen.is_set()}, exit line seen: {end.seen.is_set()})\n"
+                f"{autopilot.tail()}\n{plant.tail()}"
+            )
+        summary = _read_json(log_dir / "summary.json", autopilot)
+        plant.signal(signal.SIGTERM)
+        if not plant.wait(STOP_TIMEOUT_S):
+            raise BenchError(f"plant ignored SIGTERM for {STOP_TIMEOUT_S:g} s\n{plant.tail()}")
+        plant_summary = _read_json(plant_json, plant)
+    wall_s = end.t_s - start.t_s
+
+    def cpu(kid: Child) -> tuple[float, bool]:
+        c0, c1 = start.cpu_s.get(kid.name), end.cpu_s.get(kid.name)
+        if c0 is not None and c1 is not None:
+            return (c1 - c0) / wall_s, False
+        life = (kid.t_exit_s or 0.0) - kid.t_spawn_s
+        return (kid.rusage_cpu_s or 0.0) / life if life > 0 else float("nan"), True
+
+    cpu_plant, plant_whole_life = cpu(plant)
+    cpu_ap, ap_whole_life = cpu(autopilot)
+    exit_reason = str(summary.get("exit_reason", "?"))
+    if exit_reason != "duration reached":
+        raise BenchError(f"autopilot exit reason {exit_reason!r}\n{autopilot.tail()}")
+    return RunResult(
+        mode="realtime" if realtime else "lockstep",
+        rate_hz=rate_hz,
+        duration_s=duration_s,
+        sim_s=float(summary["sim_time_s"]),
+        wall_s=wall_s,
+        cpu_plant=cpu_plant,
+        cpu_plant_whole_life=plant_whole_life,
+        cpu_autopilot=cpu_ap,
+        cpu_autopilot_whole_life=ap_whole_life,
+        final_alt_m=_last_truth_alt(log_dir / "flight.csv"),
+        loop_health=dict(summary["loop_health"]),
+        plant=plant_summary,
+        autopilot_exit_reason=exit_reason,
+    )
+
+
+def _cpus(r: RunResult) -> str:
+    """The two CPU columns (plant, autopilot); ``*`` marks a whole-life figure."""
+    plant = f"{r.cpu_plant:.2f}{'*' if r.cpu_plant_whole_life else ' '}"
+    ap = f"{r.cpu_autopilot:.2f}{'*' if r.cpu_autopilot_whole_life else ' '}"
+    return f"{plant:>10s} {ap:>8s}"
+
+
+def _per_step_us(r: RunResult) -> dict[str, float]:
+    """Wall and CPU µs per control tick of a lockstep run (one tick = one plant step)."""
+    ticks = max(1, int(r.loop_health["ticks"]))
+    wall = r.wall_s / ticks * 1e6
+    plant, ap = r.cpu_plant * wall, r.cpu_autopilot * wall
+    return {"wall": wall, "plant_cpu": plant, "autopilot_cpu": ap}
+
+
+def _on_sigterm(signum: int, frame: FrameType | None) -> None:  # noqa: ARG001 - signal handler signature
+    raise SystemExit(128 + signum)  # unwinds through every finally: the children are stopped
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark, print the table, optionally write JSON."""
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap.add_argument(
+        "--lockstep-seconds", type=float, default=60.0, help="simulated s of the long lockstep run (60)"
+    )
+    ap.add_argument(
+        "--realtime-seconds", type=float, default=20.0, help="wall s of each real-time run (default 20)"
+    )
+    ap.add_argument("--frame", choices=["x", "+"], default="x")
+    ap.add_argument("--json", type=Path, help="also write the figures to this JSON file")
+    args = ap.parse_args(argv)
+    if not args.lockstep_seconds > 0 or not args.realtime_seconds > 0:
+        ap.error("durations must be > 0")
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    long_s = float(args.lockstep_seconds)
+    short_s = min(10.0, long_s / 3.0)
+    rt_s = float(args.realtime_seconds)
+    version = sys.version.split()[0]
+    print(
+        f"SITL benchmark, frame {args.frame}, python {version}, {os.cpu_count()} CPUs, "
+        f"load {os.getloadavg()[0]:.2f}",
+        flush=True,
+    )
+    try:
+        with tempfile.TemporaryDirectory(prefix="bench_sitl-") as tmp:
+            work = Path(tmp)
+            ls = [
+                run_pair(args.frame, d, realtime=False, rate_hz=250, workdir=work) for d in (short_s, long_s)
+            ]
+            rt = [run_pair(args.frame, rt_s, realtime=True, rate_hz=r, workdir=work) for r in (250, 500)]
+    except BenchError as exc:
+        print(f"bench_sitl: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("bench_sitl: interrupted (children stopped)", file=sys.stderr)
+        return 130
+    d_sim, d_wall = ls[1].sim_s - ls[0].sim_s, ls[1].wall_s - ls[0].wall_s
+    speed = d_sim / d_wall if d_wall > 0 else float("nan")
+    speed_ratio = speed / TARGET_LOCKSTEP_X
+
+    print()
+    print("lockstep closed loop: plant speed factor 0, autopilot lockstep 250 Hz, estimator, noise")
+    head = f"{'run':24s} {'sim s':>8s} {'wall s':>8s} {'sim/wall':>9s} {'CPU plant':>10s} {'CPU ap':>8s}"
+    print(f"{head} {'alt m':>6s}")
+    for r in ls:
+        print(
+            f"{f'{r.duration_s:g} s':24s} {r.sim_s:8.3f} {r.wall_s:8.3f} {r.speed_x:8.2f}× "
+            f"{_cpus(r)} "
+            f"{r.final_alt_m:6.2f}"
+        )
+    verdict = "meets" if speed >= TARGET_LOCKSTEP_X else "MISSES"
+    print(
+        f"{f'marginal ({ls[1].duration_s:g} − {ls[0].duration_s:g} s)':24s} {d_sim:8.3f} {d_wall:8.3f} "
+        f"{speed:8.2f}×   target ≥ {TARGET_LOCKSTEP_X:g}×   ratio {speed_ratio:.2f}  {verdict}"
+    )
+    per_step = _per_step_us(ls[1])
+    print(
+        f"per 4 ms step ({ls[1].duration_s:g} s run): wall {per_step['wall']:.0f} µs, CPU plant "
+        f"{per_step['plant_cpu']:.0f} + autopilot {per_step['autopilot_cpu']:.0f} µs; "
+        f"{TARGET_LOCKSTEP_X:g}× needs ≤ {4000 / TARGET_LOCKSTEP_X:.0f} µs wall per step"
+    )
+    print()
+    print(f"real time: plant speed factor 1, autopilot wall clock (timerfd), hover {rt_s:g} s")
+    print(
+        f"{'rate':6s} {'ticks':>6s} {'p50 µs':>7s} {'p99 µs':>7s} {'max µs':>8s} {'overruns':>8s} "
+        f"{'stalls':>6s} {'CPU plant':>10s} {'CPU ap':>8s} {'alt m':>6s}  target"
+    )
+    for r in rt:
+        h = r.loop_health
+        line = (
+            f"{f'{r.rate_hz} Hz':6s} {h['ticks']:6d} {h['late_p50_us']:7.0f} {h['late_p99_us']:7.0f} "
+            f"{h['late_max_us']:8.0f} {h['overruns']:8d} {h['stalls']:6d} "
+            f"{_cpus(r)} "
+            f"{r.final_alt_m:6.2f}"
+        )
+        if r.rate_hz == 250:
+            ok = "meets" if h["late_p99_us"] <= TARGET_P99_US_250 else "MISSES"
+            line += (
+                f"  p99 ≤ {TARGET_P99_US_250:g} µs, ratio {h['late_p99_us'] / TARGET_P99_US_250:.2f}  {ok}"
+            )
+        print(line)
+    if any(r.cpu_autopilot_whole_life or r.cpu_plant_whole_life for r in (*ls, *rt)):
+        print("* process gone before its exit line was read: whole-life CPU (incl. start-up) shown")
+    print("CPU = (user + sys CPU s) / wall s over the autopilot's start→exit window; 1.00 = one core")
+    print(f"load average at the end: {os.getloadavg()[0]:.2f}")
+
+    if args.json is not None:
+        report = {
+            "python": version,
+            "cpus": os.cpu_count(),
+            "frame": args.frame,
+            "lockstep": {
+                "runs": [asdict(r) | {"speed_x": r.speed_x} for r in ls],
+                "marginal_sim_s": d_sim,
+                "marginal_wall_s": d_wall,
+                "speed_x": speed,
+                "target_x": TARGET_LOCKSTEP_X,
+                "ratio": speed_ratio,
+                "meets_target": speed >= TARGET_LOCKSTEP_X,
+                "per_step_us_long_run": per_step,
+            },
+            "realtime": {
+                str(r.rate_hz): asdict(r)
+                | (
+                    {
+                        "target_p99_us": TARGET_P99_US_250,
+                        "ratio": r.loop_health["late_p99_us"] / TARGET_P99_US_250,
+                        "meets_target": r.loop_health["late_p99_us"] <= TARGET_P99_US_250,
+                    }
+                    if r.rate_hz == 250
+                    else {}
+                )
+                for r in rt
+            },
+        }
+        args.json.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
