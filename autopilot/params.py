@@ -63,6 +63,8 @@ _ATT = "Attitude control (seed eq. 29-31)"
 _GEO = "Geometric attitude control (Lee et al. 2010)"
 _CA = "Control allocation (seed eq. 32-37, step 22)"
 _LOOP = "Loop rates"
+_NAV = "Navigation (PX4 names and meanings)"
+_SYS = "System"
 
 PARAMS: tuple[ParamDef, ...] = (
     # --- position PID, one gain per world axis (ENU x East, y North, z Up) -----------------------
@@ -184,6 +186,40 @@ PARAMS: tuple[ParamDef, ...] = (
         "Saturation handling: 1 channel priority (roll/pitch, then yaw, then thrust; seed step 22), "
         "0 clip each motor.",
     ),
+    # --- navigation: PX4 names, PX4 meanings (clients such as MAVSDK and QGC read and write these) -----
+    _f("MIS_TAKEOFF_ALT", 2.5, 0.5, 100.0, "m", _NAV, "Altitude above home that AUTO.TAKEOFF climbs to."),
+    _f("RTL_RETURN_ALT", 30.0, 2.0, 150.0, "m", _NAV, "Altitude above home at which AUTO.RTL flies back."),
+    _f("MPC_XY_CRUISE", 5.0, 0.5, 20.0, "m/s", _NAV, "Horizontal cruise speed in the AUTO modes."),
+    _f("MPC_Z_V_AUTO_UP", 3.0, 0.5, 8.0, "m/s", _NAV, "Climb speed in the AUTO modes."),
+    _f("MPC_Z_V_AUTO_DN", 1.5, 0.5, 4.0, "m/s", _NAV, "Descent speed in the AUTO modes."),
+    _f("MPC_LAND_SPEED", 0.7, 0.2, 2.0, "m/s", _NAV, "Descent speed of the final landing phase."),
+    _f(
+        "MPC_ACC_HOR",
+        3.0,
+        0.5,
+        10.0,
+        "m/s^2",
+        _NAV,
+        "Horizontal acceleration limit of the setpoint smoother.",
+    ),
+    _f("MPC_ACC_VERT", 2.0, 0.5, 8.0, "m/s^2", _NAV, "Vertical acceleration limit of the setpoint smoother."),
+    _f("MPC_JERK_AUTO", 4.0, 1.0, 80.0, "m/s^3", _NAV, "Jerk limit of the setpoint smoother."),
+    _f("MPC_YAWRAUTO_MAX", 45.0, 5.0, 360.0, "deg/s", _NAV, "Yaw rate limit of the setpoint smoother."),
+    _f("NAV_ACC_RAD", 2.0, 0.05, 200.0, "m", _NAV, "Horizontal acceptance radius of a waypoint."),
+    _f("NAV_MC_ALT_RAD", 0.8, 0.05, 200.0, "m", _NAV, "Vertical acceptance radius of a waypoint."),
+    _f(
+        "LNDMC_Z_VEL_MAX",
+        0.25,
+        0.05,
+        2.0,
+        "m/s",
+        _NAV,
+        "Land detector: vertical speed below which the vehicle may be landed.",
+    ),
+    _f("COM_OF_LOSS_T", 1.0, 0.2, 60.0, "s", _NAV, "Offboard setpoints older than this count as lost."),
+    # --- system ---------------------------------------------------------------------------------------
+    _i("MAV_SYS_ID", 1, 1, 250, "", _SYS, "MAVLink system id (instance N uses 1+N unless set)."),
+    _i("SYS_AUTOSTART", 4001, 0, 9999999, "", _SYS, "Airframe id, as PX4 numbers them (4001: generic quad)."),
     # --- loop rates -----------------------------------------------------------------------------------
     _i("LOOP_ATT_HZ", 250, 100, 1000, "Hz", _LOOP, "Rate of the attitude loop, mixer and actuator output."),
     _i("LOOP_POS_HZ", 50, 10, 250, "Hz", _LOOP, "Rate of the position loop."),
