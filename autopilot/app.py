@@ -30,13 +30,15 @@ import numpy as np
 import pymap3d
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot.airframe import Vehicle
+from autopilot.airframe import STANDARD_GRAVITY_M_S2, Vehicle
 from autopilot.clock import ClockResetError, LockstepClock, WallClock
 from autopilot.commander import ScriptedCommander, ScriptItem
 from autopilot.control.cascade import Cascade, InvalidSetpointError
 from autopilot.estimation import Estimator
+from autopilot.geodesy import LocalFrame
 from autopilot.health import LoopHealth
 from autopilot.mavlink.codec import MavlinkCodec, peek_msgid
+from autopilot.mavlink.ground import GroundInterface
 from autopilot.mavlink.hil import (
     HilDecodeError,
     decode_hil_gps,
@@ -44,12 +46,31 @@ from autopilot.mavlink.hil import (
     decode_hil_state_quaternion,
     encode_hil_actuator_controls,
 )
-from autopilot.messages import ActuatorOutputs, AttitudeSetpoint, GroundTruth, VehicleState
-from autopilot.params import ParamStore
+from autopilot.mavlink.link import LinkConfig
+from autopilot.mavlink.params_service import ParamService
+from autopilot.mavlink.telemetry import SENSOR_BITS, TelemetrySnapshot
+from autopilot.mavlink.vehicle import VehicleService
+from autopilot.messages import (
+    ActuatorOutputs,
+    AttitudeSetpoint,
+    GpsSample,
+    GroundTruth,
+    TrajectorySetpoint,
+    VehicleState,
+)
+from autopilot.nav.navigator import FlightMode, Navigator, NavOutput, OffboardTarget
+from autopilot.params import ParamStore, save_params
 
 log = logging.getLogger("autopilot")
 
 _WATCHDOG_PERIOD_S = 0.02
+_G = STANDARD_GRAVITY_M_S2
+_IDLE_NORM = 0.15  # rotor speed of an armed vehicle waiting on the ground (ω/ω_max), like PX4's idle
+# The plant does not send a battery reading: telemetry reports a nominal pack that drains linearly over
+# _BATTERY_ENDURANCE_S of armed time (documented; the plant's own battery-sag model is separate).
+_BATTERY_FULL_V = 16.8
+_BATTERY_EMPTY_V = 13.2
+_BATTERY_ENDURANCE_S = 20.0 * 60.0
 _HIL_STATE_QUATERNION_ID = mavlink2.MAVLINK_MSG_ID_HIL_STATE_QUATERNION
 _DT_CLAMP = (0.2, 5.0)  # position-loop dt is clamped to this multiple range of its nominal period (PX4 style)
 
@@ -70,6 +91,8 @@ class AppConfig:
         duration_s: simulated seconds to run, then exit (None: until stopped).
         log_dir: where flight.csv and summary.json go at exit (None: nowhere).
         sim_timeout_s: wall time without simulator messages that counts as "simulator lost" [s].
+        links: MAVLink ground links (empty: no ground interface).
+        params_file: where parameter changes persist (None: not persisted).
     """
 
     vehicle: Vehicle
@@ -83,6 +106,8 @@ class AppConfig:
     duration_s: float | None = None
     log_dir: Path | None = None
     sim_timeout_s: float = 0.15
+    links: tuple[LinkConfig, ...] = ()
+    params_file: Path | None = None
 
 
 @dataclass(slots=True)
@@ -140,6 +165,40 @@ class FlightController:
         self._rows: list[tuple[float, ...]] = []
         self.local_port: int | None = None
         self.exit_reason = ""
+        self.navigator = Navigator(p)
+        self._nav_out: NavOutput | None = None
+        self._gps: GpsSample | None = None
+        self._frame: LocalFrame | None = None
+        self._rotor_norm: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+        self._thrust_norm = 0.0
+        self._last_sp: TrajectorySetpoint | None = None
+        self._armed_time_s = 0.0
+        self._loop_report = self.health.report()
+        self._loop_report_wall_s = 0.0
+        self.ground: GroundInterface | None = None
+        if config.links:
+            sysid = 1 + config.instance
+            self.params_service = ParamService(
+                p,
+                MavlinkCodec(sysid, 1),
+                system_id=sysid,
+                on_change=self._on_param_change,
+                persist=self._persist_params,
+            )
+            self.ground = GroundInterface(
+                config.links,
+                system_id=sysid,
+                vehicle_service=lambda codec: VehicleService(
+                    codec,
+                    system_id=sysid,
+                    navigator=self.navigator,
+                    snapshot=self.snapshot,
+                    state=self._state,
+                    clock_us=self.clock.now_us,
+                    on_reboot=self._reboot,
+                ),
+                shared_services=(self.params_service,),
+            )
 
     # --- simulator link: receive ---------------------------------------------------------------
 
@@ -161,7 +220,9 @@ class FlightController:
                     self._on_sensor(msg)
                 elif kind == "HIL_GPS":
                     self.counters.gps_messages += 1
-                    self.estimator.on_gps(decode_hil_gps(msg))
+                    gps = decode_hil_gps(msg)
+                    self._gps = gps
+                    self.estimator.on_gps(gps)
                 elif kind == "HIL_STATE_QUATERNION":
                     self.counters.truth_messages += 1
                     self._truth = decode_hil_state_quaternion(msg)
@@ -257,36 +318,134 @@ class FlightController:
 
     # --- control -------------------------------------------------------------------------------
 
-    def _tick(self, k: int, now_us: int) -> None:
+    def _script_input(self, now_us: int, state: VehicleState | None) -> None:
+        """Feed the scripted setpoints to the navigator as offboard setpoints (arming at the first item)."""
+        if self.commander is None or state is None:
+            return
         t0 = self._t0_us if self._t0_us is not None else now_us
         t_s = (now_us - t0) / 1e6
-        state = self._state()
-        sp = self.commander.setpoint(t_s, now_us) if self.commander is not None else None
-        armed = (
-            sp is not None and state is not None and self.commander is not None and self.commander.armed(t_s)
-        )
-        if not armed or state is None or sp is None:
-            self.cascade.position.reset()
-            self._att_sp = None
-            self._send_actuators((0.0, 0.0, 0.0, 0.0), armed=False)
+        sp = self.commander.setpoint(t_s, now_us)
+        if sp is None or not self.commander.armed(t_s):
             return
+        self.navigator.offboard_setpoint(OffboardTarget(now_us, pos_enu_m=sp.pos_enu_m, yaw_rad=sp.yaw_rad))
+        if self.navigator.mode is not FlightMode.OFFBOARD:
+            self.navigator.set_mode(FlightMode.OFFBOARD, now_us, state)
+        if not self.navigator.armed:
+            self.navigator.arm(now_us, state)
+
+    def _stop_motors(self, *, idle: bool) -> None:
+        self.cascade.position.reset()
+        self._att_sp = None
+        norm = (_IDLE_NORM,) * 4 if idle else (0.0, 0.0, 0.0, 0.0)
+        self._rotor_norm = norm
+        self._thrust_norm = 0.0
+        self._send_actuators(norm, armed=idle)
+
+    def _tick(self, k: int, now_us: int) -> None:
+        state = self._state()
+        if self._att_sp is None or k % self.pos_every == 0 or self._nav_out is None:
+            nominal = self.pos_every * self.period_us / 1e6
+            dt = nominal if self._last_pos_us is None else (now_us - self._last_pos_us) / 1e6
+            dt = min(_DT_CLAMP[1] * nominal, max(_DT_CLAMP[0] * nominal, dt))
+            self._last_pos_us = now_us
+            self._script_input(now_us, state)
+            spec = self._att_sp.thrust_acc_enu_m_s2[2] if self._att_sp is not None else 0.0
+            out = self.navigator.update(now_us, state, dt, spec / _G)
+            self._nav_out = out
+            for text in out.events:
+                log.info("%s", text)
+                if self.ground is not None:
+                    self.ground.statustext(text, mavlink2.MAV_SEVERITY_INFO)
+            if out.armed:
+                self._armed_time_s += dt
+            if out.setpoint is None or state is None:
+                self._stop_motors(idle=out.idle)
+                return
+            self._last_sp = out.setpoint
+            try:
+                self._att_sp = self.cascade.update_position(out.setpoint, state, dt)
+            except InvalidSetpointError as exc:
+                log.error("control step refused: %s", exc)
+                self._stop_motors(idle=False)
+                return
+        elif self._nav_out.setpoint is None or state is None:
+            self._stop_motors(idle=self._nav_out.idle)
+            return
+        assert self._att_sp is not None
         try:
-            if self._att_sp is None or k % self.pos_every == 0:
-                nominal = self.pos_every * self.period_us / 1e6
-                dt = nominal if self._last_pos_us is None else (now_us - self._last_pos_us) / 1e6
-                dt = min(_DT_CLAMP[1] * nominal, max(_DT_CLAMP[0] * nominal, dt))
-                self._att_sp = self.cascade.update_position(sp, state, dt)
-                self._last_pos_us = now_us
             cmd = self.cascade.update_attitude(self._att_sp, state)
         except (InvalidSetpointError, ValueError) as exc:
             log.error("control step refused: %s", exc)
-            self._send_actuators((0.0, 0.0, 0.0, 0.0), armed=False)
+            self._stop_motors(idle=False)
             return
         w_max = self.vehicle.rotor_speed_max_rad_s
         s = cmd.speed_rad_s
-        self._send_actuators((s[0] / w_max, s[1] / w_max, s[2] / w_max, s[3] / w_max), armed=True)
-        if self.config.log_dir is not None:
-            self._log_row(now_us, state, sp.pos_enu_m or (math.nan, math.nan, math.nan))
+        norm = (s[0] / w_max, s[1] / w_max, s[2] / w_max, s[3] / w_max)
+        self._rotor_norm = norm
+        self._thrust_norm = sum(cmd.thrust_n) / (4.0 * self.vehicle.thrust_max_per_rotor_n)
+        self._send_actuators(norm, armed=True)
+        if self.config.log_dir is not None and self._last_sp is not None:
+            self._log_row(now_us, state, self._last_sp.pos_enu_m or (math.nan, math.nan, math.nan))
+
+    # --- ground interface hooks ----------------------------------------------------------------
+
+    def _on_param_change(self, name: str, value: float) -> None:  # noqa: ARG002 - every change re-reads
+        self.cascade.apply_params(self.config.params)
+
+    def _persist_params(self) -> None:
+        if self.config.params_file is not None:
+            save_params(self.config.params, self.config.params_file)
+
+    def _reboot(self) -> None:
+        """PREFLIGHT_REBOOT (disarmed only): a soft restart of estimator, navigator and control."""
+        log.warning("reboot requested: resetting estimator, navigator and controller")
+        self.estimator.reset()
+        self._estimate_ready = False
+        self.navigator = Navigator(self.config.params)
+        self.cascade = Cascade(self.vehicle, self.config.params)
+        self._att_sp = None
+        self._nav_out = None
+
+    def _local_frame(self) -> LocalFrame | None:
+        if self._frame is None:
+            origin = self.estimator.origin_lla if not self.config.ground_truth else self._truth_origin
+            if origin is not None:
+                self._frame = LocalFrame(*origin)
+        return self._frame
+
+    def snapshot(self) -> TelemetrySnapshot:
+        """The vehicle as telemetry reports it now."""
+        now_wall = time.monotonic()
+        if now_wall - self._loop_report_wall_s > 1.0:
+            self._loop_report = self.health.report()
+            self._loop_report_wall_s = now_wall
+        nav = self.navigator
+        state = self._state()
+        sim_ok = not self._sim_lost and self._last_sim_wall_s is not None
+        healthy = SENSOR_BITS if (state is not None and sim_ok) else 0
+        t0 = self._t0_us if self._t0_us is not None else self.clock.now_us()
+        used = min(1.0, self._armed_time_s / _BATTERY_ENDURANCE_S)
+        qd = self._att_sp.q_enu_flu_d if self._att_sp is not None and nav.armed else None
+        return TelemetrySnapshot(
+            time_boot_us=max(0, self.clock.now_us() - t0),
+            state=state,
+            frame=self._local_frame(),
+            home=nav.home,
+            armed=nav.armed,
+            mode=nav.mode,
+            landed=nav.landed,
+            gps=self._gps,
+            rotor_norm=self._rotor_norm,
+            airframe=self.vehicle.frame,
+            setpoint=self._last_sp if nav.armed else None,
+            attitude_q_enu_flu_d=qd,
+            thrust_norm=self._thrust_norm,
+            sensors_healthy=healthy,
+            prearm_ok=state is not None and sim_ok and not nav.armed,
+            battery_voltage_v=_BATTERY_FULL_V - (_BATTERY_FULL_V - _BATTERY_EMPTY_V) * used,
+            battery_remaining=1.0 - used,
+            loop=self._loop_report,
+        )
 
     def _log_row(self, now_us: int, state: VehicleState, sp_pos: tuple[float, float, float]) -> None:
         truth = self._latest_truth()
@@ -342,7 +501,7 @@ class FlightController:
             if self._t0_us is None:
                 continue
             state = self._state()
-            armed = self._att_sp is not None
+            armed = self.navigator.armed
             if state is None:
                 where = "no estimate"
             else:
@@ -386,6 +545,8 @@ class FlightController:
         )
         self._transport = transport
         self.local_port = int(transport.get_extra_info("sockname")[1])
+        if self.ground is not None:
+            await self.ground.open()
         log.info(
             "simulator link 127.0.0.1:%d → %s:%d (%s clock, %d Hz attitude, %d Hz position)",
             self.local_port,
@@ -400,8 +561,12 @@ class FlightController:
                 tg.create_task(self._heartbeat_task(), name="sim-heartbeat")
                 tg.create_task(self._watchdog_task(), name="sim-watchdog")
                 tg.create_task(self._status_task(), name="status")
+                if self.ground is not None:
+                    tg.create_task(self.ground.run(self._stop), name="ground-links")
         finally:
             transport.close()
+            if self.ground is not None:
+                self.ground.close()
             if isinstance(self.clock, WallClock):
                 self.clock.close()
             self._write_outputs()

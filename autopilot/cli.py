@@ -14,24 +14,59 @@ from pathlib import Path
 from autopilot.airframe import Frame, Vehicle, VehicleFileError, load_builtin_vehicle, load_vehicle
 from autopilot.app import AppConfig, FlightController
 from autopilot.commander import ScriptError, parse_script
-from autopilot.params import ParamError, ParamStore
+from autopilot.mavlink.link import LinkConfig
+from autopilot.params import ParamError, ParamStore, load_params
 
 
 class CliError(ValueError):
     """Bad command-line input; printed as one line, exit status 2."""
 
 
-def _host_port(text: str) -> tuple[str, int]:
+def _host_port(text: str, option: str = "--sim") -> tuple[str, int]:
     host, sep, port = text.rpartition(":")
     if not sep or not host:
-        raise CliError(f"--sim {text!r}: expected HOST:PORT")
+        raise CliError(f"{option} {text!r}: expected HOST:PORT")
     try:
         value = int(port)
     except ValueError:
-        raise CliError(f"--sim {text!r}: port must be an integer") from None
+        raise CliError(f"{option} {text!r}: port must be an integer") from None
     if not 0 < value < 65536:
-        raise CliError(f"--sim {text!r}: port out of range")
+        raise CliError(f"{option} {text!r}: port out of range")
     return host, value
+
+
+def _port(value: int | None, default: int, option: str) -> int:
+    port = default if value is None else value
+    if not 0 <= port < 65536:
+        raise CliError(f"{option} {port}: out of range")
+    return port
+
+
+def links_from_args(args: argparse.Namespace) -> tuple[LinkConfig, ...]:
+    """The ground links: GCS and API at PX4 SITL's ports (instance offset), plus ``--out`` endpoints."""
+    if args.no_mavlink:
+        return ()
+    n = args.instance
+    tlog_dir: Path | None = None if args.no_tlog or args.log_dir is None else args.log_dir
+
+    def tlog(name: str) -> Path | None:
+        return None if tlog_dir is None else tlog_dir / f"{name}.tlog"
+
+    gcs = LinkConfig(
+        "gcs",
+        ("127.0.0.1", _port(args.gcs_port, 18570 + n, "--gcs-port")),
+        (_host_port(args.gcs_remote, "--gcs-remote"),),
+        tlog("gcs"),
+    )
+    api_remote = _host_port(args.api_remote, "--api-remote") if args.api_remote else ("127.0.0.1", 14540 + n)
+    api = LinkConfig(
+        "api", ("127.0.0.1", _port(args.api_port, 14580 + n, "--api-port")), (api_remote,), tlog("api")
+    )
+    outs = tuple(
+        LinkConfig(f"out{i + 1}", ("127.0.0.1", 0), (_host_port(text, "--out"),), tlog(f"out{i + 1}"))
+        for i, text in enumerate(args.out)
+    )
+    return (gcs, api, *outs)
 
 
 def load_params_file(path: Path) -> ParamStore:
@@ -85,7 +120,23 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--script", help="setpoint script 'T:E,N,U[,YAW];...' (see autopilot.commander)")
     ap.add_argument("--duration", type=float, help="simulated seconds to run, then exit")
-    ap.add_argument("--log-dir", type=Path, help="write flight.csv and summary.json here at exit")
+    ap.add_argument("--log-dir", type=Path, help="write flight.csv, summary.json and the .tlog files here")
+    ap.add_argument("--gcs-port", type=int, help="ground-station link UDP port (default 18570+N; 0 = any)")
+    ap.add_argument(
+        "--gcs-remote", default="127.0.0.1:14550", help="where the GCS link sends (default %(default)s)"
+    )
+    ap.add_argument("--api-port", type=int, help="offboard/API link UDP port (default 14580+N; 0 = any)")
+    ap.add_argument("--api-remote", help="where the API link sends (default 127.0.0.1:14540+N)")
+    ap.add_argument(
+        "--out", action="append", default=[], metavar="HOST:PORT", help="one more MAVLink endpoint"
+    )
+    ap.add_argument("--no-mavlink", action="store_true", help="no ground links at all")
+    ap.add_argument("--no-tlog", action="store_true", help="do not write .tlog files")
+    ap.add_argument(
+        "--params-file",
+        type=Path,
+        help="parameters persist here across restarts (loaded at start, saved on every change)",
+    )
     ap.add_argument("-v", "--verbose", action="store_true")
     return ap
 
@@ -94,7 +145,15 @@ def config_from_args(args: argparse.Namespace) -> AppConfig:
     """Validate the arguments into an :class:`AppConfig`."""
     if args.instance < 0 or args.instance > 200:
         raise CliError("--instance must be in 0..200")
-    params = load_params_file(args.params) if args.params else ParamStore()
+    if args.params and args.params_file:
+        raise CliError("--params and --params-file are exclusive")
+    if args.params_file:
+        try:
+            params = load_params(args.params_file)
+        except ParamError as exc:
+            raise CliError(f"--params-file {args.params_file}: {exc}") from exc
+    else:
+        params = load_params_file(args.params) if args.params else ParamStore()
     if args.rate is not None:
         params.set("LOOP_ATT_HZ", args.rate)
     host, port = _host_port(args.sim) if args.sim else ("127.0.0.1", 4560 + args.instance)
@@ -115,6 +174,8 @@ def config_from_args(args: argparse.Namespace) -> AppConfig:
         script=script,
         duration_s=args.duration,
         log_dir=args.log_dir,
+        links=links_from_args(args),
+        params_file=args.params_file,
     )
 
 

@@ -13,6 +13,8 @@ from pathlib import Path
 
 from autopilot.airframe import Frame, VehicleFileError, load_builtin_vehicle, load_vehicle
 from sitl.bridge import PlantConfig, run_plant
+from sitl.demo import run_demo
+from sitl.runner import start_pair
 from sitl.sensors import DEFAULT_HOME, Home, SensorNoise
 
 
@@ -98,86 +100,38 @@ def plant_config(args: argparse.Namespace) -> PlantConfig:
     )
 
 
-async def _forward(stream: asyncio.StreamReader, prefix: str) -> None:
-    while line := await stream.readline():
-        sys.stderr.write(f"[{prefix}] {line.decode(errors='replace')}")
-
-
 async def _run_both(args: argparse.Namespace) -> int:
     """Start plant then autopilot as child processes; stop both on Ctrl-C/SIGTERM or at the end."""
     log_dir: Path = args.log_dir or Path("logs") / f"run-{os.getpid()}"
-    log_dir.mkdir(parents=True, exist_ok=True)
-    common = ["--frame", args.frame] + (["--vehicle", args.vehicle] if args.vehicle else [])
-    common += ["--instance", str(args.instance)]
-    plant_cmd = [
-        sys.executable,
-        "-m",
-        "sitl.cli",
-        "plant",
-        *common,
-        "--port",
-        "0",
-        "--seed",
-        str(args.seed),
-        "--speed-factor",
-        str(args.speed_factor),
-        "--truth-log",
-        str(log_dir / "truth.csv"),
-        "--summary-json",
-        str(log_dir / "plant.json"),
-    ]
-    if args.home:
-        plant_cmd += ["--home", args.home]
-    if args.no_noise:
-        plant_cmd.append("--no-noise")
-    if args.duration:
-        plant_cmd += ["--duration", str(args.duration + 1.0)]  # the plant outlives the controller's duration
-    plant = await asyncio.create_subprocess_exec(
-        *plant_cmd, stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE
+    pair = await start_pair(
+        log_dir,
+        frame=args.frame,
+        vehicle=args.vehicle,
+        instance=args.instance,
+        seed=args.seed,
+        speed_factor=args.speed_factor,
+        home=args.home,
+        no_noise=args.no_noise,
+        script=args.script,
+        duration_s=args.duration,
+        autopilot_args=tuple(args.autopilot_arg),
+        ephemeral_links=False,
     )
-    assert plant.stdout is not None
-    assert plant.stderr is not None
-    first = (await plant.stdout.readline()).decode().strip()
-    if not first.startswith("plant listening on "):
-        await plant.wait()
-        sys.stderr.write((await plant.stderr.read()).decode())
-        return 2
-    endpoint = first.removeprefix("plant listening on ")
-    print(f"plant: {endpoint}   logs: {log_dir}", flush=True)
-    ap_cmd = [sys.executable, "-m", "autopilot.cli", *common, "--sim", endpoint, "--log-dir", str(log_dir)]
-    if args.script:
-        ap_cmd += ["--script", args.script]
-    if args.duration:
-        ap_cmd += ["--duration", str(args.duration)]
-    ap_cmd += args.autopilot_arg
-    autopilot = await asyncio.create_subprocess_exec(*ap_cmd, stderr=asyncio.subprocess.PIPE)
-    assert autopilot.stderr is not None
-    forwards = [
-        asyncio.create_task(_forward(plant.stderr, "plant")),
-        asyncio.create_task(_forward(autopilot.stderr, "autopilot")),
-    ]
+    print(f"plant: {pair.plant_endpoint}   logs: {log_dir}", flush=True)
+    print(f"autopilot: GCS link 127.0.0.1:{pair.gcs_port}, API link 127.0.0.1:{pair.api_port}", flush=True)
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
         with contextlib.suppress(NotImplementedError, RuntimeError):
             loop.add_signal_handler(sig, stop.set)
-    waiter = asyncio.create_task(autopilot.wait())
+    waiter = asyncio.create_task(pair.autopilot.wait())
     stopper = asyncio.create_task(stop.wait())
     await asyncio.wait({waiter, stopper}, return_when=asyncio.FIRST_COMPLETED)
-    for proc in (autopilot, plant):
-        if proc.returncode is None:
-            with contextlib.suppress(ProcessLookupError):
-                proc.send_signal(signal.SIGTERM)
-    for proc in (autopilot, plant):
-        try:
-            await asyncio.wait_for(proc.wait(), 10.0)
-        except TimeoutError:
-            proc.kill()
-            await proc.wait()
+    await pair.stop()
     stopper.cancel()
-    await asyncio.gather(*forwards, return_exceptions=True)
     print(f"done; logs in {log_dir}", flush=True)
-    return autopilot.returncode or 0
+    code = pair.autopilot.returncode or 0
+    return 0 if code == -signal.SIGTERM else code
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -188,6 +142,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "plant":
             asyncio.run(run_plant(plant_config(args)))
             return 0
+        if args.command == "demo":
+            return asyncio.run(run_demo(args))
         return asyncio.run(_run_both(args))
     except CliError as exc:
         print(f"sitl: error: {exc}", file=sys.stderr)

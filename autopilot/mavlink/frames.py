@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 
 from autopilot.airframe import Frame
-from autopilot.rotation import Quat, Vec3, quat_multiply, quat_normalize, wrap_pi
+from autopilot.rotation import Quat, Vec3, quat_multiply, quat_normalize, quat_to_euler, wrap_pi
 
 _S = math.sqrt(0.5)
 _Q_T: Quat = (0.0, _S, _S, 0.0)  # rotation taking ENU axes to NED axes (180° about (x+y)/√2)
@@ -111,3 +111,8 @@ def wire_to_seed(
     for channel, rotor in enumerate(WIRE_TO_SEED[frame]):
         seed[rotor - 1] = outputs[channel]
     return (seed[0], seed[1], seed[2], seed[3])
+
+
+def quat_to_ned_euler(q_enu_flu: Quat) -> Vec3:
+    """MAVLink roll, pitch, yaw [rad] (NED/FRD, z-y-x) of a body FLU → ENU attitude."""
+    return quat_to_euler(q_enu_flu_to_ned_frd(q_enu_flu))

@@ -1,0 +1,128 @@
+"""The ground interface: the vehicle's MAVLink links and the services behind them.
+
+Links (PX4 SITL defaults, ``frames-and-wiring.md`` §3): the ground-station link binds 18570+N and
+sends to 127.0.0.1:14550 (QGroundControl, MAVProxy); the API link binds 14580+N and sends to
+127.0.0.1:14540+N (MAVSDK); ``--out`` adds links to more endpoints. Each link has its own codec,
+streams and tlog. Messages go to the services in turn (vehicle, parameters, mission); replies go out on
+the link the request came in on. Link timing (retransmissions, stream rates, command de-duplication)
+runs on the wall clock, because ground software times out in wall time even when the simulation runs
+faster or slower than real time.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import time
+from collections.abc import Callable, Sequence
+
+from autopilot.mavlink.codec import MavlinkCodec, MAVLinkMessage
+from autopilot.mavlink.link import LinkConfig, MavlinkUdpLink
+from autopilot.mavlink.service import Address, Outgoing, Service
+from autopilot.mavlink.vehicle import VehicleService
+
+log = logging.getLogger("autopilot.ground")
+
+POLL_PERIOD_S = 0.005
+
+
+def wall_us() -> int:
+    """Monotonic wall-clock time [µs] for link timing."""
+    return time.monotonic_ns() // 1000
+
+
+class GroundInterface:
+    """All MAVLink links of one vehicle and the services they share."""
+
+    def __init__(
+        self,
+        links: Sequence[LinkConfig],
+        *,
+        system_id: int,
+        vehicle_service: Callable[[MavlinkCodec], VehicleService],
+        shared_services: Sequence[Service] = (),
+    ) -> None:
+        self.system_id = system_id
+        self._links: list[MavlinkUdpLink] = []
+        self._vehicle: dict[str, VehicleService] = {}
+        self._shared = list(shared_services)
+        self._route: dict[Address, MavlinkUdpLink] = {}
+        for cfg in links:
+            codec = MavlinkCodec(system_id, 1)
+            link = MavlinkUdpLink(cfg, codec, self._on_message)
+            self._links.append(link)
+            self._vehicle[cfg.name] = vehicle_service(codec)
+
+    @property
+    def links(self) -> tuple[MavlinkUdpLink, ...]:
+        """The open links."""
+        return tuple(self._links)
+
+    def vehicle_service(self, name: str) -> VehicleService:
+        """The vehicle service of link ``name``."""
+        return self._vehicle[name]
+
+    async def open(self) -> None:
+        """Bind every link."""
+        for link in self._links:
+            await link.open()
+
+    def close(self) -> None:
+        """Close every link (and its tlog)."""
+        for link in self._links:
+            link.close()
+
+    def _on_message(self, msg: MAVLinkMessage, addr: Address, link: MavlinkUdpLink) -> None:
+        if msg.get_srcSystem() == self.system_id and msg.get_srcComponent() == 1:
+            return  # our own echo (two links pointed at each other)
+        self._route[addr] = link
+        now = wall_us()
+        out: list[Outgoing] = []
+        for service in (self._vehicle[link.config.name], *self._shared):
+            try:
+                out.extend(service.handle(msg, addr, now))
+            except Exception:  # hostile input must not kill the link; the bug is logged with its traceback
+                log.exception("%s failed on %s from %s", type(service).__name__, msg.get_type(), addr)
+        self._send(out, link)
+
+    def _send(self, out: Sequence[Outgoing], link: MavlinkUdpLink | None) -> None:
+        for item in out:
+            if item.to is not None:
+                target_link = self._route.get(item.to, link)
+                if target_link is not None:
+                    target_link.send(item.msg, item.to)
+            elif link is not None:
+                link.send(item.msg)
+            else:
+                for each in self._links:
+                    each.send(item.msg)
+
+    def broadcast(self, msg: MAVLinkMessage) -> None:
+        """Send ``msg`` on every link."""
+        for link in self._links:
+            link.send(msg)
+
+    def statustext(self, text: str, severity: int) -> None:
+        """A STATUSTEXT to every link."""
+        any_service = next(iter(self._vehicle.values()), None)
+        if any_service is not None:
+            self.broadcast(any_service.statustext(text, severity).msg)
+
+    def poll(self) -> None:
+        """Run every service's timers once."""
+        now = wall_us()
+        for link in self._links:
+            self._send(self._vehicle[link.config.name].poll(now), link)
+        for service in self._shared:
+            self._send(service.poll(now), None)
+
+    async def run(self, stop: asyncio.Event) -> None:
+        """Poll every :data:`POLL_PERIOD_S` until ``stop`` is set."""
+        while not stop.is_set():
+            try:
+                self.poll()
+            except Exception:  # a bug in one service must not take the vehicle down; it is logged
+                log.exception("ground interface poll failed")
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(stop.wait(), POLL_PERIOD_S)

@@ -1,0 +1,174 @@
+"""``sitl demo``: the main job — plant + autopilot, flown by a MAVSDK script, with a summary.
+
+Starts both processes (lockstep, as fast as they go unless ``--speed-factor`` says otherwise), connects
+the real MAVSDK-Python library to the autopilot's API link, and flies: take off to 10 m, a survey of
+several waypoints, return to launch, land. Progress is printed while it flies; at the end a summary
+gives distance, time, the largest tracking error (distance of the vehicle from the straight line
+between consecutive survey points) and the landing error, and the folder with the logs and tlogs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import pymap3d
+from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+from sitl.runner import ProcessPair, start_pair
+
+SURVEY_ENU_M: tuple[tuple[float, float], ...] = (
+    (0.0, 30.0),
+    (20.0, 30.0),
+    (20.0, 0.0),
+    (40.0, 0.0),
+    (40.0, 30.0),
+)
+ALTITUDE_M = 10.0
+
+
+@dataclass
+class Track:
+    """What the demo measured."""
+
+    distance_m: float = 0.0
+    max_tracking_error_m: float = 0.0
+    landing_error_m: float = math.nan
+    flight_time_s: float = 0.0
+
+
+def _segment_distance(p: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
+    ax, ay = a
+    bx, by = b
+    dx, dy = bx - ax, by - ay
+    length2 = dx * dx + dy * dy
+    t = 0.0 if length2 == 0.0 else max(0.0, min(1.0, ((p[0] - ax) * dx + (p[1] - ay) * dy) / length2))
+    return math.hypot(p[0] - (ax + t * dx), p[1] - (ay + t * dy))
+
+
+async def fly_survey(api_port: int, out: Track) -> None:
+    """The MAVSDK script (an example of the public API; see tools/ for more)."""
+    config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+    async with Mavsdk(config) as mavsdk:
+        await mavsdk.add_any_connection(f"udpout://127.0.0.1:{api_port}")
+        system = await mavsdk.first_autopilot(timeout_s=30.0)
+        if system is None:
+            raise RuntimeError("no autopilot answered on the API link")
+        telemetry, action = TelemetryAsync(system), ActionAsync(system)
+        print("connected; waiting for a healthy estimate ...", flush=True)
+        async with asyncio.timeout(90.0):
+            async for ok in telemetry.subscribe_health_all_ok():
+                if ok:
+                    break
+        home = None
+        async with asyncio.timeout(30.0):
+            async for h in telemetry.subscribe_home():
+                home = h
+                break
+        assert home is not None
+        await action.set_takeoff_altitude(ALTITUDE_M)
+        await action.arm()
+        t_start = time.monotonic()
+        await action.takeoff()
+        print(f"armed, taking off to {ALTITUDE_M:.0f} m", flush=True)
+        last: tuple[float, float] | None = None
+        h0 = (home.latitude_deg, home.longitude_deg, home.absolute_altitude_m)
+
+        async def wait_until(pred: object, timeout_s: float) -> tuple[float, float, float]:
+            nonlocal last
+            async with asyncio.timeout(timeout_s):
+                async for p in telemetry.subscribe_position():
+                    e, n, u = pymap3d.geodetic2enu(
+                        p.latitude_deg, p.longitude_deg, p.absolute_altitude_m, *h0
+                    )
+                    here = (float(e), float(n))
+                    if last is not None:
+                        out.distance_m += math.dist(here, last)
+                    last = here
+                    if pred((float(e), float(n), float(u))):  # type: ignore[operator]
+                        return float(e), float(n), float(u)
+            raise RuntimeError("telemetry stream ended")
+
+        await wait_until(lambda p: abs(p[2] - ALTITUDE_M) < 0.3, 120.0)
+        previous = (0.0, 0.0)
+        for i, (e_t, n_t) in enumerate(SURVEY_ENU_M, start=1):
+            lat, lon, alt = pymap3d.enu2geodetic(e_t, n_t, ALTITUDE_M, *h0)
+            await action.goto_location(float(lat), float(lon), float(alt), float("nan"))
+            seg_a, seg_b = previous, (e_t, n_t)
+
+            def reached(
+                p: tuple[float, float, float], a: tuple[float, float] = seg_a, b: tuple[float, float] = seg_b
+            ) -> bool:
+                out.max_tracking_error_m = max(out.max_tracking_error_m, _segment_distance(p[:2], a, b))
+                return math.hypot(p[0] - b[0], p[1] - b[1]) < 0.5
+
+            where = await wait_until(reached, 180.0)
+            print(
+                f"waypoint {i}/{len(SURVEY_ENU_M)} reached at E {where[0]:6.1f} m, N {where[1]:6.1f} m",
+                flush=True,
+            )
+            previous = seg_b
+        print("survey done, returning to launch", flush=True)
+        await action.return_to_launch()
+        async with asyncio.timeout(300.0):
+            async for armed in telemetry.subscribe_armed():
+                if not armed:
+                    break
+        final = await wait_until(lambda _p: True, 10.0)
+        out.landing_error_m = math.hypot(final[0], final[1])
+        out.flight_time_s = time.monotonic() - t_start
+        print("landed and disarmed", flush=True)
+
+
+async def run_demo(args: argparse.Namespace) -> int:
+    """Start the pair, fly, print the summary, stop the pair."""
+    log_dir: Path = args.log_dir or Path("logs") / f"demo-{os.getpid()}"
+    pair: ProcessPair = await start_pair(
+        log_dir, frame=args.frame, seed=args.seed, speed_factor=args.speed_factor, quiet=not args.verbose
+    )
+    track = Track()
+    try:
+        print(
+            f"plant {pair.plant_endpoint}, autopilot API link 127.0.0.1:{pair.api_port}, logs {log_dir}",
+            flush=True,
+        )
+        await fly_survey(pair.api_port, track)
+    finally:
+        await pair.stop()
+    print()
+    print("summary")
+    print(f"  frame                 {args.frame}")
+    print(f"  flight time           {track.flight_time_s:7.1f} s wall (speed factor {args.speed_factor:g})")
+    print(f"  distance flown        {track.distance_m:7.1f} m")
+    print(f"  max tracking error    {track.max_tracking_error_m:7.2f} m (from the straight survey legs)")
+    print(f"  landing error         {track.landing_error_m:7.2f} m from home")
+    print(f"  logs and tlogs        {log_dir}")
+    return 0
+
+
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    """Options of ``sitl demo``."""
+    ap.add_argument("--frame", choices=["x", "+"], default="x")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--speed-factor", type=float, default=0.0, help="0 = lockstep as fast as possible")
+    ap.add_argument("--log-dir", type=Path)
+    ap.add_argument("-v", "--verbose", action="store_true", help="forward the processes' logs")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m sitl.demo``."""
+    ap = argparse.ArgumentParser(prog="sitl demo", description=__doc__.splitlines()[0])
+    add_arguments(ap)
+    return asyncio.run(run_demo(ap.parse_args(argv)))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
