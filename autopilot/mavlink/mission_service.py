@@ -15,8 +15,8 @@ Upload (GCS → vehicle):
 * Each ``MISSION_ITEM_INT(seq)`` is checked at once (:func:`~autopilot.nav.mission.validate_item`); a
   bad one ends the upload with its ``MISSION_ACK`` code (``INVALID_PARAM5_X``, ``UNSUPPORTED_FRAME`` …)
   and a STATUSTEXT naming item and reason. The next item is requested; after the last the whole plan
-  is checked again (:func:`~autopilot.nav.mission.validate_plan`: fence polygon structure), stored
-  **atomically** (``MissionStore.replace``) and answered ``ACCEPTED``. Any failure, timeout or cancel
+  is checked again (:func:`~autopilot.nav.mission.validate_plan`: fence polygon structure) and stored
+  **atomically** by ``MissionStore.replace``, then answered ``ACCEPTED``. Any failure, timeout or cancel
   leaves the stored plan untouched (guide: "A new mission should be fully uploaded and accepted before
   the old mission is replaced").
 * Items are stored verbatim, frame as sent (``current``, ``autocontinue`` and NaN params included), so
@@ -45,8 +45,8 @@ Upload (GCS → vehicle):
 Download (vehicle → GCS):
 
 * ``MISSION_REQUEST_LIST(type)`` → ``MISSION_COUNT(n)``, sent again every ``timeout_us`` (at most
-  ``retries`` times) until the first item request. The plan is snapshotted then: a new upload in the
-  meantime does not tear a download in progress.
+  ``retries`` times) until the first item request. The plan is snapshotted at the request list, so an
+  upload finishing meanwhile does not tear a download in progress.
 * ``MISSION_REQUEST_INT(seq)`` → ``MISSION_ITEM_INT(seq)``; any seq < n may be asked any number of times
   (QGC keeps several requests outstanding, repeats are retries). ``seq ≥ n`` →
   ``MISSION_ACK INVALID_SEQUENCE``, download over.
@@ -68,12 +68,15 @@ Other messages:
   "emit MISSION_CURRENT (whether or not the mission number changed)"). Out of range → only a
   STATUSTEXT (guide: "On failure, the Drone must broadcast a STATUSTEXT"). Deliberately **no** immediate
   ``MISSION_CURRENT`` with the old seq: MAVSDK answers every ``MISSION_CURRENT`` whose seq differs from
-  the one it asked for by sending ``MISSION_SET_CURRENT`` again, so an immediate reply would loop as fast
-  as the link goes; the 1 Hz stream bounds that to 1 Hz.
+  the one it asked for by sending ``MISSION_SET_CURRENT`` again. Measured with MAVSDK 4.1.0 on loopback
+  (a seq its own count allows, after the plan shrank on the vehicle): an immediate reply gave 34 677
+  ``MISSION_SET_CURRENT`` in 4 s, STATUSTEXT only gave 6 (paced by the 1 Hz stream). Either way that
+  MAVSDK call never returns (a MAVSDK bug); out-of-range seqs of its own count it refuses locally.
 * ``MISSION_CURRENT {seq, total, mission_state, mission_mode}`` is streamed every
   ``current_interval_us`` from :meth:`MissionService.poll` (MAVLink: "streamed all the time (nominally
-  at 1Hz)") and sent on every change of the mission or its current item. The executor reports
-  progress through :meth:`MissionService.mission_current` and :meth:`MissionService.item_reached`.
+  at 1Hz)") and sent at once after an upload, a clear or a MISSION_SET_CURRENT. The executor reports
+  its own progress through :meth:`MissionService.mission_current` (call it when the current item or the
+  state changes) and :meth:`MissionService.item_reached`.
 * ``MISSION_REQUEST_PARTIAL_LIST`` / ``MISSION_WRITE_PARTIAL_LIST`` → ``MISSION_ACK UNSUPPORTED``.
 
 Targeting: only messages with ``target_system`` = ours and ``target_component`` ours or 0 are handled
@@ -101,9 +104,9 @@ from autopilot.nav.mission import (
     MissionState,
     MissionStore,
     MissionType,
+    PlanRejectedError,
     Rejection,
     validate_item,
-    validate_plan,
 )
 
 Peer = tuple[int, int]
@@ -535,12 +538,12 @@ class MissionService:
         upload.deadline_us = now_us + self._timeout_us
         if len(upload.items) < upload.count:
             return [self._request(upload)]
-        # complete: check the plan as a whole, then swap it in atomically
-        plan_rejection = validate_plan(mission_type, upload.items)
-        if plan_rejection is not None:
-            return self._reject(upload, None, plan_rejection, now_us)
+        # complete: the store checks the plan as a whole (fence structure …) and swaps it in atomically
+        try:
+            self._store.replace(mission_type, upload.items)
+        except PlanRejectedError as refused:
+            return self._reject(upload, None, refused.rejection, now_us)
         del self._uploads[mission_type]
-        self._store.replace(mission_type, upload.items)
         self._completed[mission_type] = (peer, upload.count, self._store.generation(mission_type))
         changed = self._plan_changed(mission_type, now_us)
         return [self._ack(peer, sender, MissionResult.ACCEPTED, mission_type), *changed]

@@ -1,0 +1,1 @@
+"""Navigation: setpoint smoothing, land detection and the flight modes built on them."""
