@@ -38,7 +38,7 @@ from autopilot.estimation import Estimator
 from autopilot.geodesy import LocalFrame
 from autopilot.health import LoopHealth
 from autopilot.mavlink.codec import MavlinkCodec, peek_msgid
-from autopilot.mavlink.ground import GroundInterface
+from autopilot.mavlink.ground import GroundInterface, wall_us
 from autopilot.mavlink.hil import (
     HilDecodeError,
     decode_hil_gps,
@@ -47,6 +47,7 @@ from autopilot.mavlink.hil import (
     encode_hil_actuator_controls,
 )
 from autopilot.mavlink.link import LinkConfig
+from autopilot.mavlink.mission_service import MissionService
 from autopilot.mavlink.params_service import ParamService
 from autopilot.mavlink.telemetry import SENSOR_BITS, TelemetrySnapshot
 from autopilot.mavlink.vehicle import VehicleService
@@ -58,6 +59,8 @@ from autopilot.messages import (
     TrajectorySetpoint,
     VehicleState,
 )
+from autopilot.nav.mission import MissionStore
+from autopilot.nav.mission_executor import MissionExecutor
 from autopilot.nav.navigator import FlightMode, Navigator, NavOutput, OffboardTarget
 from autopilot.params import ParamStore, save_params
 
@@ -176,6 +179,8 @@ class FlightController:
         self._loop_report = self.health.report()
         self._loop_report_wall_s = 0.0
         self.ground: GroundInterface | None = None
+        self.executor: MissionExecutor | None = None
+        self._mission_report: tuple[int, int] | None = None
         if config.links:
             sysid = 1 + config.instance
             self.params_service = ParamService(
@@ -185,6 +190,10 @@ class FlightController:
                 on_change=self._on_param_change,
                 persist=self._persist_params,
             )
+            self.mission_store = MissionStore()
+            self.mission_service = MissionService(self.mission_store, MavlinkCodec(sysid, 1), system_id=sysid)
+            self.executor = MissionExecutor(self.mission_store, p, self._to_local, self._home_amsl)
+            self.navigator.attach_mission(self.executor)
             self.ground = GroundInterface(
                 config.links,
                 system_id=sysid,
@@ -196,8 +205,9 @@ class FlightController:
                     state=self._state,
                     clock_us=self.clock.now_us,
                     on_reboot=self._reboot,
+                    mission_current=lambda: self.mission_service.mission_current(wall_us()).msg,
                 ),
-                shared_services=(self.params_service,),
+                shared_services=(self.params_service, self.mission_service),
             )
 
     # --- simulator link: receive ---------------------------------------------------------------
@@ -358,6 +368,7 @@ class FlightController:
                     self.ground.statustext(text, mavlink2.MAV_SEVERITY_INFO)
             if out.armed:
                 self._armed_time_s += dt
+            self._report_mission()
             if out.setpoint is None or state is None:
                 self._stop_motors(idle=out.idle)
                 return
@@ -389,6 +400,27 @@ class FlightController:
 
     # --- ground interface hooks ----------------------------------------------------------------
 
+    def _report_mission(self) -> None:
+        """MISSION_ITEM_REACHED for finished items, MISSION_CURRENT when the item or state changes."""
+        if self.executor is None or self.ground is None:
+            return
+        for seq in self.executor.pop_reached():
+            self.ground.broadcast(self.mission_service.item_reached(seq).msg)
+        seq, _, state = self.executor.current()
+        if (seq, state) != self._mission_report:
+            self._mission_report = (seq, state)
+            self.ground.broadcast(self.mission_service.mission_current(wall_us(), mission_state=state).msg)
+
+    def _to_local(
+        self, lat_deg: float, lon_deg: float, alt_amsl_m: float
+    ) -> tuple[float, float, float] | None:
+        frame = self._local_frame()
+        return None if frame is None else frame.geodetic_to_enu(lat_deg, lon_deg, alt_amsl_m)
+
+    def _home_amsl(self) -> float | None:
+        frame, home = self._local_frame(), self.navigator.home
+        return None if frame is None or home is None else frame.enu_to_geodetic(*home.pos_enu_m)[2]
+
     def _on_param_change(self, name: str, value: float) -> None:  # noqa: ARG002 - every change re-reads
         self.cascade.apply_params(self.config.params)
 
@@ -402,6 +434,8 @@ class FlightController:
         self.estimator.reset()
         self._estimate_ready = False
         self.navigator = Navigator(self.config.params)
+        if self.executor is not None:
+            self.navigator.attach_mission(self.executor)
         self.cascade = Cascade(self.vehicle, self.config.params)
         self._att_sp = None
         self._nav_out = None

@@ -283,7 +283,9 @@ class VehicleService:
                 return self._refuse(msg, sender, "No home position yet", m2.MAV_RESULT_TEMPORARILY_REJECTED)
             return [self._ack(msg, m2.MAV_RESULT_ACCEPTED, sender), Outgoing(home, sender)]
         if cmd == m2.MAV_CMD_REQUEST_PROTOCOL_VERSION:
-            return [self._ack(msg, m2.MAV_RESULT_ACCEPTED, sender), Outgoing(self.protocol_version(), sender)]
+            # pymavlink 2.4.50's dialects have no PROTOCOL_VERSION (id 300) to send; MAVLink 2 is evident
+            # from every frame we send
+            return self._refuse(msg, sender, "PROTOCOL_VERSION is not available", m2.MAV_RESULT_UNSUPPORTED)
         return [self._ack(msg, m2.MAV_RESULT_UNSUPPORTED, sender)]
 
     def _home_amsl(self) -> float | None:
@@ -394,8 +396,6 @@ class VehicleService:
         mid = int(msg_id)
         if mid == m2.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             reply: MAVLinkMessage | None = self.autopilot_version()
-        elif mid == m2.MAVLINK_MSG_ID_PROTOCOL_VERSION:
-            reply = self.protocol_version()
         elif mid == m2.MAVLINK_MSG_ID_HEARTBEAT:
             reply = heartbeat(self._codec, self._snapshot())
         elif mid == m2.MAVLINK_MSG_ID_MISSION_CURRENT and self._mission_current is not None:
@@ -482,10 +482,6 @@ class VehicleService:
             CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0x26AC, 0x0011,
             0x5059_5155_4144_0000 + self.system_id, [0] * 18,
         )  # fmt: skip
-
-    def protocol_version(self) -> MAVLinkMessage:
-        """PROTOCOL_VERSION: MAVLink 2."""
-        return self._mav.protocol_version_encode(200, 100, 200, [0] * 8, [0] * 8)
 
     # --- streams -----------------------------------------------------------------------------------
 

@@ -137,6 +137,28 @@ class NavOutput:
     events: tuple[str, ...] = ()
 
 
+@dataclass(frozen=True, slots=True)
+class MissionGoto:
+    """Fly to ``pos_enu_m`` facing ``yaw_rad`` [rad, ENU], horizontal speed limit ``speed_m_s`` or cruise."""
+
+    pos_enu_m: Vec3
+    yaw_rad: float
+    speed_m_s: float | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class MissionLand:
+    """Land here (the mission ends with the landing)."""
+
+
+@dataclass(frozen=True, slots=True)
+class MissionRtl:
+    """Return to launch (the mission ends with the return)."""
+
+
+MissionStep = MissionGoto | MissionLand | MissionRtl
+
+
 class MissionRunner:
     """What the navigator needs from a mission executor (kept abstract: the executor lives elsewhere)."""
 
@@ -148,8 +170,12 @@ class MissionRunner:
         """Begin (or resume) at the current item."""
         raise NotImplementedError
 
-    def target(self, now_us: int, state: VehicleState, home: Home) -> tuple[Vec3, float, float | None] | None:
-        """(position, yaw, speed limit or None) to fly to now; None when the mission has finished."""
+    def target(self, now_us: int, state: VehicleState, home: Home) -> MissionStep | None:
+        """What to fly now; None when the mission has finished."""
+        raise NotImplementedError  # pragma: no cover - interface
+
+    def pause(self) -> None:
+        """The vehicle left AUTO.MISSION."""
         raise NotImplementedError  # pragma: no cover - interface
 
 
@@ -179,6 +205,8 @@ class Navigator:
         self._took_off = False
         self._events: list[str] = []
         self._mission: MissionRunner | None = None
+        self._home_from_arming = False
+        self._home_set_explicitly = False
         self.on_disarm: Callable[[], None] | None = None
 
     # --- helpers -------------------------------------------------------------------------------------
@@ -225,7 +253,9 @@ class Navigator:
         self._took_off = False
         self.landed = LandedState.ON_GROUND
         if state is not None:
-            self.home = Home(state.pos_enu_m, _yaw_of(state))
+            if not self._home_set_explicitly:
+                self.home = Home(state.pos_enu_m, _yaw_of(state))
+            self._home_from_arming = True
             self._smoother = SetpointSmoother(self._limits())
             self._smoother.reset(state.pos_enu_m, (0.0, 0.0, 0.0), _yaw_of(state))
             self._hold_here(state)
@@ -275,6 +305,8 @@ class Navigator:
             return self.rtl(now_us, state)
         if state is not None:
             self._hold_here(state)
+        if self.mode is FlightMode.AUTO_MISSION and self._mission is not None:
+            self._mission.pause()
         self.mode = mode
         self._event(f"Mode {mode.value}")
         return ACCEPTED
@@ -307,11 +339,7 @@ class Navigator:
         if not self.armed or not self.in_air:
             return Outcome(Result.DENIED, "Land denied: not flying")
         sm = self._smoother
-        pos = (
-            sm.pos_enu_m
-            if sm is not None
-            else (state.pos_enu_m if state is not None else (0.0, 0.0, 0.0))
-        )
+        pos = sm.pos_enu_m if sm is not None else (state.pos_enu_m if state is not None else (0.0, 0.0, 0.0))
         self._land_xy = (pos[0], pos[1])
         self.mode = FlightMode.AUTO_LAND
         self.landed = LandedState.LANDING
@@ -359,6 +387,8 @@ class Navigator:
             return Outcome(Result.DENIED, "Home not finite")
         yaw = self.home.yaw_rad if self.home is not None else 0.0
         self.home = Home(pos_enu_m, yaw)
+        self._home_set_explicitly = True
+        self._home_from_arming = True
         return ACCEPTED
 
     def offboard_setpoint(self, target: OffboardTarget) -> None:
@@ -383,9 +413,17 @@ class Navigator:
             thrust_fraction: last commanded collective thrust over hover thrust (for the land detector).
         """
         self._events.clear()
+        if not self.armed and state is not None and (self.home is None or not self._home_from_arming):
+            # a provisional home as soon as there is an estimate (PX4 sets home at the first good fix);
+            # arming replaces it with the arming position
+            self.home = Home(state.pos_enu_m, _yaw_of(state))
         if not self.armed or state is None:
             return self._output(now_us, None, idle=False)
-        landed_now = self._detector.update(now_us, state.vel_enu_m_s, thrust_fraction)
+        landed_now = bool(
+            self._detector.update(
+                now_us, state.vel_enu_m_s, thrust_fraction, alt_agl_m=state.pos_enu_m[2] - self._home_z()
+            )
+        )
         if (
             self.landed is LandedState.TAKEOFF
             and not landed_now
@@ -457,14 +495,18 @@ class Navigator:
         if mode is FlightMode.AUTO_RTL:
             return self._rtl_setpoint(state, dt_s, limits)
         if mode is FlightMode.AUTO_MISSION and self._mission is not None and self.home is not None:
-            target = self._mission.target(now_us, state, self.home)
-            if target is None:
-                self._event("Mission finished: holding")
-                self._hold_here(state)
-                self.mode = FlightMode.AUTO_LOITER
-            else:
-                pos, yaw, speed = target
-                return self._smooth(pos, yaw, dt_s, limits, speed)
+            step = self._mission.target(now_us, state, self.home)
+            if isinstance(step, MissionGoto):
+                return self._smooth(step.pos_enu_m, step.yaw_rad, dt_s, limits, step.speed_m_s)
+            if isinstance(step, MissionLand):
+                self.land(now_us, state)
+                return self._land_setpoint(state, dt_s, limits)
+            if isinstance(step, MissionRtl):
+                self.rtl(now_us, state)
+                return self._rtl_setpoint(state, dt_s, limits)
+            self._event("Mission finished: holding")
+            self._hold_here(state)
+            self.mode = FlightMode.AUTO_LOITER
         if self._hold is None:
             self._hold_here(state)
         assert self._hold is not None

@@ -40,7 +40,7 @@ def start_vehicle(out_dir: Path, frame: str, seed: int = 2) -> Sitl:
 def sitl(request: pytest.FixtureRequest, tmp_path: Path) -> AsyncIterator[Sitl]:
     vehicle = start_vehicle(tmp_path, request.param)
     try:
-        yield vehicle  # type: ignore[misc]
+        yield vehicle
     finally:
         vehicle.autopilot.terminate()
         vehicle.plant.terminate()
@@ -55,7 +55,7 @@ async def first(stream: AsyncIterator[object], predicate: object, timeout_s: flo
     """First item of an async stream for which ``predicate`` holds, within ``timeout_s``."""
     async with asyncio.timeout(timeout_s):
         async for item in stream:
-            if predicate(item):  # type: ignore[operator]
+            if predicate(item):
                 return item
     raise AssertionError("stream ended")
 
@@ -64,8 +64,10 @@ async def local_origin(telemetry: TelemetryAsync) -> tuple[float, float, float]:
     """The geodetic origin of LOCAL_POSITION_NED, from one position and one local position sample."""
     pos = await first(telemetry.subscribe_position(), lambda p: True, 10.0)
     pv = await first(telemetry.subscribe_position_velocity_ned(), lambda p: True, 10.0)
-    n, e, d = pv.position.north_m, pv.position.east_m, pv.position.down_m  # type: ignore[attr-defined]
-    lat, lon, alt = pymap3d.ned2geodetic(-n, -e, -d, pos.latitude_deg, pos.longitude_deg, pos.absolute_altitude_m)  # type: ignore[attr-defined]
+    n, e, d = pv.position.north_m, pv.position.east_m, pv.position.down_m
+    lat, lon, alt = pymap3d.ned2geodetic(
+        -n, -e, -d, pos.latitude_deg, pos.longitude_deg, pos.absolute_altitude_m
+    )
     return float(lat), float(lon), float(alt)
 
 
@@ -92,12 +94,15 @@ async def test_connect_takeoff_goto_rtl_land(sitl: Sitl) -> None:
         lat0, lon0, alt0 = await local_origin(telemetry)
         home = await first(telemetry.subscribe_home(), lambda h: True, 10.0)
         lat, lon, _ = pymap3d.ned2geodetic(30.0, 20.0, 0.0, lat0, lon0, alt0)
-        target_amsl = home.absolute_altitude_m + 10.0  # type: ignore[attr-defined]
+        target_amsl = home.absolute_altitude_m + 10.0
         await action.goto_location(float(lat), float(lon), target_amsl, float("nan"))
 
         def arrived(pv: object) -> bool:
-            p = pv.position  # type: ignore[attr-defined]
-            return math.hypot(p.north_m - 30.0, p.east_m - 20.0) < 0.5 and math.hypot(pv.velocity.north_m_s, pv.velocity.east_m_s) < 0.2  # type: ignore[attr-defined]
+            p = pv.position
+            return (
+                math.hypot(p.north_m - 30.0, p.east_m - 20.0) < 0.5
+                and math.hypot(pv.velocity.north_m_s, pv.velocity.east_m_s) < 0.2
+            )
 
         await first(telemetry.subscribe_position_velocity_ned(), arrived, 90.0)
         # return and land at home, then disarm
@@ -105,8 +110,8 @@ async def test_connect_takeoff_goto_rtl_land(sitl: Sitl) -> None:
         await first(telemetry.subscribe_armed(), lambda a: not a, 180.0)
         final = await first(telemetry.subscribe_position(), lambda p: True, 10.0)
         east, north, _ = pymap3d.geodetic2enu(
-            final.latitude_deg, final.longitude_deg, final.absolute_altitude_m,  # type: ignore[attr-defined]
-            home.latitude_deg, home.longitude_deg, home.absolute_altitude_m,  # type: ignore[attr-defined]
+            final.latitude_deg, final.longitude_deg, final.absolute_altitude_m,
+            home.latitude_deg, home.longitude_deg, home.absolute_altitude_m,
         )  # fmt: skip
         assert math.hypot(float(east), float(north)) < 1.0
     # plant ground truth agrees: it went 30 m north / 20 m east (within the origin's GPS offset) and came back
