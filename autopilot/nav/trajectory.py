@@ -478,9 +478,14 @@ class SetpointSmoother:
         """
         lim = self._limits
         acc, jerk = lim.acc_xy_m_s2, lim.jerk_m_s3
-        s_min = min(1.0, _share(v_cr, a_cr, vel_max, acc, jerk))
-        c_min = min(1.0, _share(v_al, a_al, vel_max, acc, jerk))
-        s = max(s_min, min(_CROSS_SHARE, _sqrt(max(0.0, 1.0 - c_min * c_min))))
+        s_min = _share(v_cr, a_cr, vel_max, acc, jerk)
+        c_min = _share(v_al, a_al, vel_max, acc, jerk)
+        norm2 = s_min * s_min + c_min * c_min
+        if norm2 > 1.0:
+            # beyond the vector limits (a reset from a fast vehicle, a lowered speed limit): share in
+            # proportion, so that both axes decelerate back within their parts
+            return s_min / _sqrt(norm2)
+        s = max(s_min, min(_CROSS_SHARE, _sqrt(1.0 - c_min * c_min)))
         s_prev = self._cross_share
         if s > s_prev:
             c = _sqrt(max(0.0, 1.0 - s * s))
@@ -587,8 +592,8 @@ class SetpointSmoother:
         if c > 0.0 and (e_al != 0.0 or v_al != 0.0 or a_al != 0.0):
             vc = vel_max * c
             along = _axis_position_step(e_al, v_al, a_al, vc, vc, acc * c, jerk * c, dt_s)
-        else:
-            along = (0.0, v_al, a_al)
+        else:  # no share (the along-track state is at rest then)
+            along = (dt_s * (v_al + 0.5 * a_al * dt_s), v_al + a_al * dt_s, a_al)
         self._advance_xy(along, cross, ux, uy)
         if (
             v[0] == 0.0
