@@ -13,6 +13,7 @@ from pathlib import Path
 
 from autopilot.airframe import Frame, VehicleFileError, load_builtin_vehicle, load_vehicle
 from sitl.bridge import PlantConfig, run_plant
+from sitl.demo import add_arguments as add_demo_arguments
 from sitl.demo import run_demo
 from sitl.runner import start_pair
 from sitl.sensors import DEFAULT_HOME, Home, SensorNoise
@@ -65,6 +66,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--autopilot-arg", action="append", default=[], help="extra argument passed to autopilot"
     )
+    demo = sub.add_parser("demo", help="the main job: fly a MAVSDK survey in SITL and print a summary")
+    add_demo_arguments(demo)
     return ap
 
 

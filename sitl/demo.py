@@ -21,6 +21,7 @@ from pathlib import Path
 import pymap3d
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.mission import MissionAsync, MissionItem, MissionPlan
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
 from sitl.runner import ProcessPair, start_pair
@@ -62,7 +63,7 @@ async def fly_survey(api_port: int, out: Track) -> None:
         system = await mavsdk.first_autopilot(timeout_s=30.0)
         if system is None:
             raise RuntimeError("no autopilot answered on the API link")
-        telemetry, action = TelemetryAsync(system), ActionAsync(system)
+        telemetry, action, mission = TelemetryAsync(system), ActionAsync(system), MissionAsync(system)
         print("connected; waiting for a healthy estimate ...", flush=True)
         async with asyncio.timeout(90.0):
             async for ok in telemetry.subscribe_health_all_ok():
@@ -98,24 +99,43 @@ async def fly_survey(api_port: int, out: Track) -> None:
             raise RuntimeError("telemetry stream ended")
 
         await wait_until(lambda p: abs(p[2] - ALTITUDE_M) < 0.3, 120.0)
-        previous = (0.0, 0.0)
-        for i, (e_t, n_t) in enumerate(SURVEY_ENU_M, start=1):
-            lat, lon, alt = pymap3d.enu2geodetic(e_t, n_t, ALTITUDE_M, *h0)
-            await action.goto_location(float(lat), float(lon), float(alt), float("nan"))
-            seg_a, seg_b = previous, (e_t, n_t)
-
-            def reached(
-                p: tuple[float, float, float], a: tuple[float, float] = seg_a, b: tuple[float, float] = seg_b
-            ) -> bool:
-                out.max_tracking_error_m = max(out.max_tracking_error_m, _segment_distance(p[:2], a, b))
-                return math.hypot(p[0] - b[0], p[1] - b[1]) < 0.5
-
-            where = await wait_until(reached, 180.0)
-            print(
-                f"waypoint {i}/{len(SURVEY_ENU_M)} reached at E {where[0]:6.1f} m, N {where[1]:6.1f} m",
-                flush=True,
+        # the survey as a mission: upload, start, follow the progress
+        items = []
+        for e_t, n_t in SURVEY_ENU_M:
+            lat, lon, _ = pymap3d.enu2geodetic(e_t, n_t, 0.0, *h0)
+            items.append(
+                MissionItem(
+                    latitude_deg=float(lat),
+                    longitude_deg=float(lon),
+                    relative_altitude_m=ALTITUDE_M,
+                    speed_m_s=5.0,
+                    is_fly_through=False,
+                    acceptance_radius_m=0.5,
+                )
             )
-            previous = seg_b
+        await mission.upload_mission(MissionPlan(items))
+        print(f"mission of {len(items)} survey waypoints uploaded; starting", flush=True)
+        legs = [(0.0, 0.0), *SURVEY_ENU_M]
+
+        def on_leg(p: tuple[float, float, float]) -> bool:
+            seg = min(progress["current"], len(SURVEY_ENU_M) - 1)
+            a_pt, b_pt = legs[seg], legs[seg + 1]
+            out.max_tracking_error_m = max(out.max_tracking_error_m, _segment_distance(p[:2], a_pt, b_pt))
+            return False
+
+        progress = {"current": 0}
+        follower = asyncio.create_task(wait_until(on_leg, 600.0))
+        await mission.start_mission()
+        try:
+            async with asyncio.timeout(300.0):
+                async for pr in mission.subscribe_mission_progress():
+                    if pr.current > progress["current"] or pr.current == pr.total:
+                        print(f"waypoint {pr.current}/{pr.total} reached", flush=True)
+                    progress["current"] = max(progress["current"], pr.current)
+                    if pr.current == pr.total:
+                        break
+        finally:
+            follower.cancel()
         print("survey done, returning to launch", flush=True)
         await action.return_to_launch()
         async with asyncio.timeout(300.0):

@@ -13,9 +13,10 @@ Two practical additions, both inactive for small errors so the law *is* eq. 21 n
   and the horizontal command to what the tilt clamp can deliver, ``(z̈_c + g) tan(tilt_max)``. An
   axis whose output is limited does not integrate an error that would push it further into the
   limit (conditional integration), and each integral contribution is bounded.
-* **Integration band.** An axis integrates only while its error is within ``PC_I_BAND``: the
-  integrator exists to remove the small steady offset of an unknown mass or kf (seed step 11), and
-  integrating the large error of a step transient is what makes a PID overshoot.
+* **Integration band.** An axis integrates only while its error is within ``PC_I_BAND`` and its
+  velocity feed-forward is below 0.2 m/s: the integrator exists to remove the small steady offset of
+  an unknown mass or kf (seed step 11); integrating the large error of a step transient, or the drag
+  lag of a smoothed cruise, is what makes a PID overshoot when the motion stops.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from autopilot.messages import AccelerationSetpoint, TrajectorySetpoint, Vehicle
 from autopilot.rotation import Vec3, wrap_pi
 
 _G = STANDARD_GRAVITY_M_S2
+_MOVING_M_S = 0.2  # |velocity feed-forward| above which an axis counts as being moved
 
 
 class PositionPid:
@@ -121,12 +123,15 @@ class PositionPid:
         if sp.pos_enu_m is not None and dt_s > 0.0:
             kix, kiy, kiz = g.ki
             band = g.int_band_m
-            # Conditional integration: a limited axis keeps integrating only errors that pull it out.
-            if abs(ex) <= band and not (saturated_xy and ex * ax_unsat > 0.0):
+            # Conditional integration: a limited axis keeps integrating only errors that pull it out,
+            # and an axis that is being moved (velocity feed-forward) does not integrate its tracking
+            # lag: the integrator is for the steady offset at a standstill, not for lag in motion.
+            moving = _MOVING_M_S
+            if abs(ex) <= band and abs(vdx) < moving and not (saturated_xy and ex * ax_unsat > 0.0):
                 self._int_x += kix * ex * dt_s
-            if abs(ey) <= band and not (saturated_xy and ey * ay_unsat > 0.0):
+            if abs(ey) <= band and abs(vdy) < moving and not (saturated_xy and ey * ay_unsat > 0.0):
                 self._int_y += kiy * ey * dt_s
-            if abs(ez) <= band and not (saturated_z and ez * az_unsat > 0.0):
+            if abs(ez) <= band and abs(vdz) < moving and not (saturated_z and ez * az_unsat > 0.0):
                 self._int_z += kiz * ez * dt_s
             self._clamp_integrators()
 
