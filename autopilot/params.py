@@ -419,3 +419,39 @@ def load_params(path: str | os.PathLike[str]) -> ParamStore:
     except UnicodeDecodeError as err:
         raise ParamError(f"{target}: not UTF-8 text ({err.reason} at byte {err.start})") from None
     return ParamStore(parse_params(text, str(target)))
+
+
+def markdown_table() -> str:
+    """The parameter reference (docs/parameters.md) generated from :data:`PARAMS`."""
+    lines = [
+        "# Parameters",
+        "",
+        "Generated from `autopilot/params.py` (`python -m autopilot.params > docs/parameters.md`); do not edit.",
+        "",
+    ]
+    group = None
+    for p in PARAMS:
+        if p.group != group:
+            group = p.group
+            lines += [
+                "",
+                f"## {group}",
+                "",
+                "| name | type | default | min | max | unit | meaning |",
+                "|---|---|---|---|---|---|---|",
+            ]
+        cells = (
+            f"`{p.name}`",
+            p.type.value,
+            f"{p.default:g}",
+            f"{p.min:g}",
+            f"{p.max:g}",
+            p.unit,
+            p.description,
+        )
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    print(markdown_table(), end="")

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 
 from autopilot.control.gains import AttitudeGains, PositionGains
-from autopilot.params import PARAMS, ParamError, ParamStore, ParamType
+from autopilot.params import PARAMS, ParamError, ParamStore, ParamType, markdown_table
 
 
 def test_every_declaration_is_complete_and_unique() -> None:
@@ -54,3 +55,10 @@ def test_gains_convert_units_once() -> None:
     assert pos.tilt_max_rad == pytest.approx(math.radians(30.0))
     assert pos.kp[1] == 2.0
     assert att.geometric
+
+
+def test_parameter_docs_are_generated_from_the_table() -> None:
+    doc = Path(__file__).resolve().parents[2] / "docs" / "parameters.md"
+    assert doc.read_text(encoding="utf-8") == markdown_table(), (
+        "run: python -m autopilot.params > docs/parameters.md"
+    )
