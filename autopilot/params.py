@@ -426,7 +426,7 @@ def markdown_table() -> str:
     lines = [
         "# Parameters",
         "",
-        "Generated from `autopilot/params.py` (`python -m autopilot.params > docs/parameters.md`); do not edit.",
+        "Generated from `autopilot/params.py` by `python -m autopilot.params`; do not edit.",
         "",
     ]
     group = None
