@@ -1,0 +1,253 @@
+"""The vehicle driven by the real MAVProxy (1.8.75) over its GCS link, the way an operator types commands.
+
+MAVProxy runs interactive with stdin piped and kept open (EOF makes it exit); every command is written only
+after the output it depends on has been seen, and the assertions are on what MAVProxy prints.
+Connection: ``--master=udpout:127.0.0.1:<gcs port>``; the vehicle answers the address it heard from.
+
+Notes on MAVProxy 1.8.75 with a PX4 vehicle (see ../shared/docs/gcs-and-simulator-interfaces.md §1):
+
+* ``mode LOITER`` / ``mode POSCTL`` send nothing (``required argument is not a float``), so modes are set with
+  ``long DO_SET_MODE <base_mode> <main> <sub>``;
+* ``takeoff ALT`` sends NAV_TAKEOFF with param7 = ALT, which PX4 reads as AMSL, so the climb is commanded with
+  ``long NAV_TAKEOFF 0 0 0 nan nan nan nan`` (altitude from MIS_TAKEOFF_ALT);
+* "Mode X" is announced at most every 2 s (wall clock), the prompt changes at once.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+from tests.sitl.procs import Proc, start_autopilot, start_plant
+
+pytestmark = pytest.mark.sitl
+
+LOITER = "long DO_SET_MODE 29 4 3"  # CUSTOM_MODE_ENABLED|AUTO|GUIDED|STABILIZE, AUTO, LOITER
+LAND = "long DO_SET_MODE 29 4 6"
+POSCTL = "long DO_SET_MODE 81 3 0"  # CUSTOM_MODE_ENABLED|STABILIZE|MANUAL_INPUT, POSCTL
+RELATIVE_ALT = re.compile(r"GLOBAL_POSITION_INT \{.*relative_alt : (-?\d+)")
+
+
+class MavProxy:
+    """A MAVProxy process: write command lines, wait for the lines it prints after a given point."""
+
+    def __init__(self, proc: Proc) -> None:
+        self.proc = proc
+
+    def mark(self) -> int:
+        with self.proc.cond:
+            return len(self.proc.lines)
+
+    def send(self, command: str) -> int:
+        """Write one command line; returns the mark of the output that follows it."""
+        since = self.mark()
+        stdin = self.proc.popen.stdin
+        assert stdin is not None
+        stdin.write(command + "\n")
+        stdin.flush()
+        return since
+
+    def expect(
+        self,
+        pattern: str,
+        since: int,
+        timeout_s: float,
+        accept: Callable[[re.Match[str]], bool] = lambda m: True,
+    ) -> tuple[float, re.Match[str], int]:
+        """First stdout line after ``since`` matching ``pattern`` (and ``accept``): (time, match, index)."""
+        regex = re.compile(pattern)
+        deadline = time.monotonic() + timeout_s
+        seen = since
+        with self.proc.cond:
+            while True:
+                for i in range(seen, len(self.proc.lines)):
+                    t, label, text = self.proc.lines[i]
+                    m = regex.search(text)
+                    if label == "out" and m is not None and accept(m):
+                        return t, m, i + 1
+                seen = len(self.proc.lines)
+                remaining = deadline - time.monotonic()
+                if remaining <= 0 or self.proc.popen.poll() is not None:
+                    tail = "\n".join(f"[{lb}] {tx}" for _, lb, tx in self.proc.lines[max(0, since - 20) :])
+                    raise AssertionError(
+                        f"MAVProxy printed no line matching {pattern!r} after line {since}; output from "
+                        f"line {max(0, since - 20)}:\n{tail}"
+                    )
+                self.proc.cond.wait(remaining)
+
+    def command(self, command: str, *patterns: str, timeout_s: float = 10.0) -> list[re.Match[str]]:
+        """Send ``command``, then expect each of ``patterns`` in order after it."""
+        since = self.send(command)
+        matches = []
+        for pattern in patterns:
+            _, m, since = self.expect(pattern, since, timeout_s)
+            matches.append(m)
+        return matches
+
+    def close(self) -> None:
+        """EOF on stdin (MAVProxy exits), then kill whatever is left."""
+        stdin = self.proc.popen.stdin
+        try:
+            if stdin is not None:
+                stdin.close()
+        except OSError:
+            pass
+        try:
+            self.proc.wait(5.0)
+        except subprocess.TimeoutExpired:
+            pass
+        finally:
+            self.proc.kill()
+
+
+@dataclass
+class Session:
+    plant: Proc
+    autopilot: Proc
+    mavproxy: MavProxy
+
+
+def start_mavproxy(gcs_port: int, tmp_path: Path) -> MavProxy:
+    """Real MAVProxy from this interpreter's environment; all its state (logs, tlog, .parm) in tmp_path."""
+    state = tmp_path / "mavproxy"
+    state.mkdir()
+    args = [
+        sys.executable,
+        "-m",
+        "MAVProxy.mavproxy",
+        f"--master=udpout:127.0.0.1:{gcs_port}",
+        f"--state-basedir={state}",
+        "--aircraft=vehicle",
+    ]
+    env = dict(os.environ, HOME=str(tmp_path), PYTHONUNBUFFERED="1")
+    env.pop("DISPLAY", None)
+    popen = subprocess.Popen(
+        args,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=state,
+        env=env,
+    )
+    proc = Proc(popen, "mavproxy")
+    proc.start_readers()
+    return MavProxy(proc)
+
+
+@pytest.fixture
+def session(tmp_path: Path) -> Iterator[Session]:
+    plant, port = start_plant(tmp_path / "sitl", "--seed", "2")
+    procs = [plant]
+    mavproxy = None
+    try:
+        ap = start_autopilot(port, tmp_path / "sitl", "--gcs-port", "0", "--api-port", "0")
+        procs.insert(0, ap)
+        _, line = ap.wait_line(r"gcs link on 127\.0\.0\.1:\d+", 60.0)
+        gcs_port = int(line.split("gcs link on 127.0.0.1:")[1].split(",")[0])
+        mavproxy = start_mavproxy(gcs_port, tmp_path)
+        yield Session(plant, ap, mavproxy)
+    finally:
+        if mavproxy is not None:
+            mavproxy.close()
+        for proc in procs:
+            proc.terminate()
+        for proc in procs:
+            try:
+                proc.wait(20.0)
+            except subprocess.TimeoutExpired:
+                pass
+            finally:
+                proc.kill()
+
+
+def connect(mp: MavProxy) -> int:
+    """Heartbeat seen, then the parameter download (MAVFTP NAKed → PARAM_REQUEST_LIST); returns its size."""
+    _, _, at = mp.expect(r"Detected vehicle 1:1 on link 0$", 0, 30.0)
+    _, _, at = mp.expect(r"online system 1$", at, 10.0)
+    _, _, at = mp.expect(r"Mode LOITER$", at, 10.0)  # PX4 AUTO.LOITER on the ground after boot
+    _, m, _ = mp.expect(r"Received (\d+) parameters$", at, 30.0)
+    return int(m.group(1))
+
+
+def test_params_arm_takeoff_modes_land(session: Session) -> None:
+    mp = session.mavproxy
+    assert connect(mp) > 0
+    # parameters: a float and a byte-wise encoded PX4 integer, shown from the downloaded cache
+    mp.command("param show MIS_TAKEOFF_ALT", r"^(\S+> )*MIS_TAKEOFF_ALT\s+2\.5$")
+    mp.command("param show SYS_AUTOSTART", r"^(\S+> )*SYS_AUTOSTART\s+4001$")
+    # set, then read back over the wire (PARAM_REQUEST_READ) until the vehicle reports the new value
+    mp.send("param set MIS_TAKEOFF_ALT 5")
+    deadline = time.monotonic() + 10.0
+    while True:
+        (m,) = mp.command("param fetch MIS_TAKEOFF_ALT", r"MIS_TAKEOFF_ALT = (\S+)$")
+        if float(m.group(1)) == 5.0 or time.monotonic() > deadline:
+            break
+    assert m.group(0) == "MIS_TAKEOFF_ALT = 5.0000000"
+    mp.command("param show MIS_TAKEOFF_ALT", r"^(\S+> )*MIS_TAKEOFF_ALT\s+5\.0$")
+
+    # arm: the ACK, then the armed flag in HEARTBEAT
+    mp.command("arm throttle", r"Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED$", r"^(\S+> )*ARMED$")
+    # take off to MIS_TAKEOFF_ALT (param7 NaN); the vehicle reports completion in a STATUSTEXT
+    mp.command(
+        "long NAV_TAKEOFF 0 0 0 nan nan nan nan",
+        r"Got COMMAND_ACK: NAV_TAKEOFF: ACCEPTED$",
+        r"AP: Takeoff complete: holding$",
+        timeout_s=30.0,
+    )
+    mp.command(POSCTL, r"Got COMMAND_ACK: DO_SET_MODE: ACCEPTED$", r"Mode POSCTL$")
+    # altitude from the GLOBAL_POSITION_INT stream as MAVProxy prints it (relative_alt in mm)
+    since = mp.send("watch GLOBAL_POSITION_INT")
+    _, m, _ = mp.expect(RELATIVE_ALT.pattern, since, 30.0, lambda m: int(m.group(1)) >= 4000)
+    mp.send("watch")
+    assert 4000 <= int(m.group(1)) <= 6000
+
+    # LOITER holds the altitude; watched for 2.5 s (which also outlasts MAVProxy's 2 s mode-announce throttle)
+    mp.command(LOITER, r"Got COMMAND_ACK: DO_SET_MODE: ACCEPTED$", r"Mode LOITER$")
+    since = mp.send("watch GLOBAL_POSITION_INT")
+    t_loiter = time.monotonic()
+    alts: list[int] = []
+
+    def held(m: re.Match[str]) -> bool:
+        alts.append(int(m.group(1)))
+        return time.monotonic() - t_loiter > 2.5
+
+    mp.expect(RELATIVE_ALT.pattern, since, 10.0, held)
+    mp.send("watch")
+    assert len(alts) > 10
+    assert all(4000 <= a <= 6000 for a in alts), alts
+
+    # land: touchdown is reported (STATUSTEXT) and the vehicle disarms itself (HEARTBEAT), on the ground
+    since = mp.send(LAND)
+    _, _, since = mp.expect(r"Got COMMAND_ACK: DO_SET_MODE: ACCEPTED$", since, 10.0)
+    _, _, since = mp.expect(r"Mode LAND$", since, 10.0)
+    mp.expect(r"AP: Landed$", since, 30.0)
+    mp.expect(r"^(\S+> )*DISARMED$", since, 30.0)
+    (m,) = mp.command("status GLOBAL_POSITION_INT", RELATIVE_ALT.pattern)
+    assert abs(int(m.group(1))) < 300
+
+
+def test_arm_disarm_arm(session: Session) -> None:
+    """arm / disarm / arm, each sent as soon as the previous one is acknowledged: the vehicle ends armed.
+
+    MAVProxy sends every command with confirmation 0 (a first transmission). The second arm equals the first
+    (same params and source) and follows it within milliseconds, but it is a new command all the same, to be
+    executed, not answered from a retransmission cache.
+    """
+    mp = session.mavproxy
+    connect(mp)
+    ack = r"Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED$"
+    for command in ("arm throttle", "disarm", "arm throttle"):  # MAVProxy's disarm targets component 0
+        mp.command(command, ack)
+    since = mp.send("watch HEARTBEAT")  # prints "< HEARTBEAT {...}" received and "> HEARTBEAT {...}" sent
+    _, m, _ = mp.expect(r"< HEARTBEAT \{type : 2, .*base_mode : (\d+),", since, 5.0)
+    assert int(m.group(1)) & 128, f"the first HEARTBEAT after the last arm's ACK is disarmed: {m.group(0)}"
+    mp.expect(r"^(\S+> )*ARMED$", since, 5.0)
