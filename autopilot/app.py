@@ -369,17 +369,24 @@ class FlightController:
             if out.armed:
                 self._armed_time_s += dt
             self._report_mission()
-            if out.setpoint is None or state is None:
+            if out.attitude is not None and state is not None:
+                # offboard attitude: the position loop is bypassed; collective thrust → specific thrust
+                q_d, thrust_norm = out.attitude
+                spec = thrust_norm * 4.0 * self.vehicle.thrust_max_per_rotor_n / self.vehicle.mass_kg
+                self._att_sp = AttitudeSetpoint(now_us, q_d, (0.0, 0.0, spec))
+                self._last_sp = None
+            elif out.setpoint is None or state is None:
                 self._stop_motors(idle=out.idle)
                 return
-            self._last_sp = out.setpoint
-            try:
-                self._att_sp = self.cascade.update_position(out.setpoint, state, dt)
-            except InvalidSetpointError as exc:
-                log.error("control step refused: %s", exc)
-                self._stop_motors(idle=False)
-                return
-        elif self._nav_out.setpoint is None or state is None:
+            else:
+                self._last_sp = out.setpoint
+                try:
+                    self._att_sp = self.cascade.update_position(out.setpoint, state, dt)
+                except InvalidSetpointError as exc:
+                    log.error("control step refused: %s", exc)
+                    self._stop_motors(idle=False)
+                    return
+        elif (self._nav_out.setpoint is None and self._nav_out.attitude is None) or state is None:
             self._stop_motors(idle=self._nav_out.idle)
             return
         assert self._att_sp is not None
@@ -433,9 +440,7 @@ class FlightController:
         log.warning("reboot requested: resetting estimator, navigator and controller")
         self.estimator.reset()
         self._estimate_ready = False
-        self.navigator = Navigator(self.config.params)
-        if self.executor is not None:
-            self.navigator.attach_mission(self.executor)
+        self.navigator.reset()  # in place: the MAVLink services hold this navigator
         self.cascade = Cascade(self.vehicle, self.config.params)
         self._att_sp = None
         self._nav_out = None

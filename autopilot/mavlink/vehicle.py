@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.mavlink.codec import MavlinkCodec, MAVLinkMessage
-from autopilot.mavlink.frames import ned_to_enu, yaw_ned_to_enu
+from autopilot.mavlink.frames import ned_to_enu, q_ned_frd_to_enu_flu, yaw_ned_to_enu
 from autopilot.mavlink.px4_modes import mode_from_px4, px4_mode_name
 from autopilot.mavlink.service import Address, Outgoing
 from autopilot.mavlink.telemetry import (
@@ -63,6 +63,13 @@ _IGNORE_ACC = 0b111 << 6
 _FORCE_SET = 1 << 9
 _IGNORE_YAW = 1 << 10
 _IGNORE_YAW_RATE = 1 << 11
+# plausibility bounds of offboard fields (beyond them a setpoint is a bug or an attack, not a command)
+_MAX_POS_M = 1.0e5
+_MAX_VEL_M_S = 100.0
+_MAX_ACC_M_S2 = 100.0
+# type_mask bits of SET_ATTITUDE_TARGET
+_ATT_IGNORE_THRUST = 1 << 6
+_ATT_IGNORE_ATTITUDE = 1 << 7
 
 
 @dataclass(slots=True)
@@ -111,6 +118,7 @@ class VehicleService:
         self._streams = {mid: _Stream(us) for mid, us in self._defaults.items()}
         self._next_heartbeat_us = 0
         self._recent: dict[bytes, tuple[float, list[Outgoing]]] = {}
+        self._last_key: dict[tuple[int, int], bytes] = {}
         self._pending_text: list[str] = []
         self.commands_handled = 0
 
@@ -171,6 +179,10 @@ class VehicleService:
             if msg.tc1 == 0:
                 return [Outgoing(self._mav.timesync_encode(now_us * 1000, msg.ts1), sender)]
             return []
+        if kind == "SET_ATTITUDE_TARGET":
+            if msg.target_system not in (0, self.system_id):
+                return []
+            return self._attitude_target(msg, sender, self._clock_us())
         if kind in ("SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT"):
             if msg.target_system not in (0, self.system_id):
                 return []
@@ -190,13 +202,14 @@ class VehicleService:
         for k in [k for k, (t, _) in self._recent.items() if now_s - t > _DEDUPE_S or now_s < t]:
             del self._recent[k]
         cached = self._recent.get(key)
-        if cached is not None:
-            return [
-                o for o in cached[1] if o.msg.get_type() == "COMMAND_ACK"
-            ]  # retransmit: same answer, no re-run
+        origin = (msg.get_srcSystem(), msg.get_srcComponent())
+        if cached is not None and self._last_key.get(origin) == key:
+            # a retransmit repeats the sender's latest command: the same answer, no second run
+            return [o for o in cached[1] if o.msg.get_type() == "COMMAND_ACK"]
         self.commands_handled += 1
         out = self._dispatch(msg, sender, self._clock_us())
         self._recent[key] = (now_s, out)
+        self._last_key[origin] = key
         return out
 
     def _dispatch(self, msg: MAVLinkMessage, sender: Address, now_us: int) -> list[Outgoing]:
@@ -243,8 +256,8 @@ class VehicleService:
             return self._reposition(msg, sender, now_us, state)
         if cmd == m2.MAV_CMD_DO_CHANGE_SPEED:
             speed = p2
-            if math.isnan(speed):
-                return self._refuse(msg, sender, "Change speed: speed must be a number")
+            if not math.isfinite(speed):
+                return self._refuse(msg, sender, "Change speed: speed must be a finite number")
             return self._outcome(msg, nav.change_speed(speed), sender)
         if cmd == m2.MAV_CMD_DO_SET_HOME:
             return self._set_home(msg, sender, state)
@@ -252,6 +265,8 @@ class VehicleService:
             return self._outcome(msg, nav.set_mode(FlightMode.AUTO_MISSION, now_us, state), sender)
         if cmd == m2.MAV_CMD_DO_FLIGHTTERMINATION:
             if p1 >= 0.5:
+                if not nav.armed:
+                    return self._refuse(msg, sender, "Flight termination denied: not armed")
                 return self._outcome(msg, nav.disarm(now_us, force=True), sender)
             return [self._ack(msg, m2.MAV_RESULT_ACCEPTED, sender)]
         if cmd == m2.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN:
@@ -412,10 +427,22 @@ class VehicleService:
 
     def _position_target(self, msg: MAVLinkMessage, sender: Address, now_us: int) -> list[Outgoing]:
         mask = int(msg.type_mask)
-        values = (msg.vx, msg.vy, msg.vz, msg.afx, msg.afy, msg.afz, msg.yaw, msg.yaw_rate)
-        if any(not math.isfinite(v) for v in values):
+        checks: list[tuple[float, float]] = []  # (value, largest plausible magnitude) of unmasked fields
+        if not mask & _IGNORE_POS and msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+            checks += [(msg.x, _MAX_POS_M), (msg.y, _MAX_POS_M), (msg.z, _MAX_POS_M)]
+        if not mask & _IGNORE_VEL:
+            checks += [(msg.vx, _MAX_VEL_M_S), (msg.vy, _MAX_VEL_M_S), (msg.vz, _MAX_VEL_M_S)]
+        if not mask & _IGNORE_ACC:
+            checks += [(msg.afx, _MAX_ACC_M_S2), (msg.afy, _MAX_ACC_M_S2), (msg.afz, _MAX_ACC_M_S2)]
+        if not mask & _IGNORE_YAW:
+            checks.append((msg.yaw, 100.0))
+        if not mask & _IGNORE_YAW_RATE:
+            checks.append((msg.yaw_rate, 100.0))
+        if any(not (math.isfinite(v) and abs(v) <= limit) for v, limit in checks):
             return [
-                self.statustext("Offboard setpoint refused: NaN/Inf field", m2.MAV_SEVERITY_WARNING, sender)
+                self.statustext(
+                    "Offboard setpoint refused: NaN/Inf or absurd field", m2.MAV_SEVERITY_WARNING, sender
+                )
             ]
         pos = vel = acc = None
         if not mask & _IGNORE_POS:
@@ -426,12 +453,6 @@ class VehicleService:
                             f"Offboard frame {msg.coordinate_frame} not supported",
                             m2.MAV_SEVERITY_WARNING,
                             sender,
-                        )
-                    ]
-                if not all(math.isfinite(v) for v in (msg.x, msg.y, msg.z)):
-                    return [
-                        self.statustext(
-                            "Offboard setpoint refused: NaN/Inf field", m2.MAV_SEVERITY_WARNING, sender
                         )
                     ]
                 pos = ned_to_enu((msg.x, msg.y, msg.z))
@@ -472,6 +493,39 @@ class VehicleService:
         yaw = None if mask & _IGNORE_YAW else yaw_ned_to_enu(msg.yaw)
         yaw_rate = None if mask & _IGNORE_YAW_RATE else -msg.yaw_rate
         self._nav.offboard_setpoint(OffboardTarget(now_us, pos, vel, acc, yaw, yaw_rate))
+        return []
+
+    def _attitude_target(self, msg: MAVLinkMessage, sender: Address, now_us: int) -> list[Outgoing]:
+        """SET_ATTITUDE_TARGET: attitude (body FRD → NED quaternion) and collective thrust in [0, 1]."""
+        mask = int(msg.type_mask)
+        if mask & _ATT_IGNORE_ATTITUDE:
+            return [
+                self.statustext(
+                    "Offboard body-rate targets are not supported", m2.MAV_SEVERITY_WARNING, sender
+                )
+            ]
+        q = tuple(float(c) for c in msg.q)
+        thrust = float(msg.thrust)
+        norm = math.sqrt(sum(c * c for c in q)) if all(math.isfinite(c) for c in q) else math.nan
+        if not 0.9 < norm < 1.1:
+            return [
+                self.statustext(
+                    "Offboard attitude refused: not a unit quaternion", m2.MAV_SEVERITY_WARNING, sender
+                )
+            ]
+        if not mask & _ATT_IGNORE_THRUST and not (math.isfinite(thrust) and 0.0 <= thrust <= 1.0):
+            return [
+                self.statustext(
+                    "Offboard attitude refused: thrust not in [0, 1]", m2.MAV_SEVERITY_WARNING, sender
+                )
+            ]
+        q_ned = (q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm)
+        target = OffboardTarget(
+            now_us,
+            q_enu_flu=q_ned_frd_to_enu_flu(q_ned),
+            thrust_norm=None if mask & _ATT_IGNORE_THRUST else thrust,
+        )
+        self._nav.offboard_setpoint(target)
         return []
 
     # --- identity ----------------------------------------------------------------------------------

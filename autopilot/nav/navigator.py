@@ -103,7 +103,9 @@ class Home:
 class OffboardTarget:
     """An external setpoint (the MAVLink edge converts SET_POSITION_TARGET_* into this).
 
-    ``None`` fields are not commanded. Attributes are ENU/SI like :class:`TrajectorySetpoint`.
+    ``None`` fields are not commanded. Attributes are ENU/SI like :class:`TrajectorySetpoint`; an
+    attitude target (SET_ATTITUDE_TARGET) sets ``q_enu_flu`` (body → ENU) and ``thrust_norm``, the
+    collective thrust as a fraction of the maximum in [0, 1], and bypasses the position loop.
     """
 
     timestamp_us: int
@@ -112,6 +114,8 @@ class OffboardTarget:
     acc_enu_m_s2: Vec3 | None = None
     yaw_rad: float | None = None
     yaw_rate_rad_s: float | None = None
+    q_enu_flu: tuple[float, float, float, float] | None = None
+    thrust_norm: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -126,6 +130,8 @@ class NavOutput:
         mode: current flight mode.
         landed: landed state.
         events: human-readable events of this tick (for STATUSTEXT).
+        attitude: offboard attitude target (q body → ENU, collective thrust fraction of maximum) that
+            replaces the position loop, or None.
     """
 
     timestamp_us: int
@@ -135,6 +141,7 @@ class NavOutput:
     mode: FlightMode
     landed: LandedState
     events: tuple[str, ...] = ()
+    attitude: tuple[tuple[float, float, float, float], float] | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -210,6 +217,12 @@ class Navigator:
         self.on_disarm: Callable[[], None] | None = None
 
     # --- helpers -------------------------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Back to the state after construction (PREFLIGHT_REBOOT); the mission runner stays attached."""
+        mission, on_disarm = self._mission, self.on_disarm
+        self.__init__(self._params)  # type: ignore[misc]
+        self._mission, self.on_disarm = mission, on_disarm
 
     def attach_mission(self, runner: MissionRunner) -> None:
         """Let AUTO.MISSION run ``runner``."""
@@ -289,7 +302,7 @@ class Navigator:
             return ACCEPTED
         if mode is FlightMode.OFFBOARD:
             if not self._offboard_fresh(now_us):
-                return Outcome(Result.DENIED, "Offboard denied: no recent setpoint")
+                return Outcome(Result.TEMPORARILY_REJECTED, "Offboard denied: no recent setpoint")
         elif mode is FlightMode.AUTO_MISSION:
             if self._mission is None or not self._mission.has_mission():
                 return Outcome(Result.DENIED, "Mission denied: no valid mission")
@@ -316,7 +329,7 @@ class Navigator:
     ) -> Outcome:
         """AUTO.TAKEOFF to ``altitude_above_home_m`` (None or NaN: ``MIS_TAKEOFF_ALT``)."""
         if not self.armed:
-            return Outcome(Result.DENIED, "Takeoff denied: arm first")
+            return Outcome(Result.TEMPORARILY_REJECTED, "Takeoff denied: arm first")
         if state is None or self.home is None:
             return Outcome(Result.TEMPORARILY_REJECTED, "Takeoff denied: no position estimate")
         alt = altitude_above_home_m
@@ -337,7 +350,7 @@ class Navigator:
     def land(self, now_us: int, state: VehicleState | None) -> Outcome:
         """AUTO.LAND where the vehicle is."""
         if not self.armed or not self.in_air:
-            return Outcome(Result.DENIED, "Land denied: not flying")
+            return Outcome(Result.TEMPORARILY_REJECTED, "Land denied: not flying")
         sm = self._smoother
         pos = sm.pos_enu_m if sm is not None else (state.pos_enu_m if state is not None else (0.0, 0.0, 0.0))
         self._land_xy = (pos[0], pos[1])
@@ -349,7 +362,7 @@ class Navigator:
     def rtl(self, now_us: int, state: VehicleState | None) -> Outcome:
         """AUTO.RTL: climb, return, descend, land."""
         if not self.armed or not self.in_air:
-            return Outcome(Result.DENIED, "RTL denied: not flying")
+            return Outcome(Result.TEMPORARILY_REJECTED, "RTL denied: not flying")
         if self.home is None:
             return Outcome(Result.DENIED, "RTL denied: no home position")
         self.mode = FlightMode.AUTO_RTL
@@ -362,7 +375,7 @@ class Navigator:
     ) -> Outcome:
         """DO_REPOSITION: hold at a new point (AUTO.LOITER)."""
         if not self.armed or not self.in_air:
-            return Outcome(Result.DENIED, "Reposition denied: take off first")
+            return Outcome(Result.TEMPORARILY_REJECTED, "Reposition denied: take off first")
         if not all(math.isfinite(c) for c in target_enu_m):
             return Outcome(Result.DENIED, "Reposition denied: target not finite")
         self._hold = target_enu_m
@@ -412,7 +425,6 @@ class Navigator:
             dt_s: time since the previous tick [s].
             thrust_fraction: last commanded collective thrust over hover thrust (for the land detector).
         """
-        self._events.clear()
         if not self.armed and state is not None and (self.home is None or not self._home_from_arming):
             # a provisional home as soon as there is an estimate (PX4 sets home at the first good fix);
             # arming replaces it with the arming position
@@ -453,13 +465,28 @@ class Navigator:
             return self._output(now_us, None, idle=True)
         if self.landed is LandedState.TAKEOFF and self.mode is not FlightMode.AUTO_TAKEOFF:
             self.landed = LandedState.IN_AIR
+        off = self._offboard
+        if (
+            self.mode is FlightMode.OFFBOARD
+            and off is not None
+            and off.q_enu_flu is not None
+            and self._offboard_fresh(now_us)
+        ):
+            sm = self._smoother
+            if sm is not None:  # follow the vehicle, so leaving offboard is continuous
+                sm.reset(state.pos_enu_m, state.vel_enu_m_s, _yaw_of(state))
+            thrust = off.thrust_norm if off.thrust_norm is not None else 0.0
+            out = self._output(now_us, None, idle=False)
+            return replace(out, attitude=(off.q_enu_flu, thrust))
         return self._output(now_us, self._mode_setpoint(now_us, state, dt_s), idle=False)
 
     def _home_z(self) -> float:
         return self.home.pos_enu_m[2] if self.home is not None else 0.0
 
     def _output(self, now_us: int, sp: TrajectorySetpoint | None, *, idle: bool) -> NavOutput:
-        return NavOutput(now_us, sp, self.armed, idle, self.mode, self.landed, tuple(self._events))
+        # events raised by commands since the last tick and during this one go out once
+        events, self._events = tuple(self._events), []
+        return NavOutput(now_us, sp, self.armed, idle, self.mode, self.landed, events)
 
     def _smooth(self, target: Vec3, yaw: float, dt_s: float, limits: SmootherLimits,
                 vel_limit_xy: float | None = None) -> TrajectorySetpoint:  # fmt: skip

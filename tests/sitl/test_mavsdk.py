@@ -14,7 +14,7 @@ import pytest
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.mission import MissionAsync, MissionItem, MissionPlan
-from mavsdk.asyncio.plugins.offboard import OffboardAsync, PositionNedYaw, VelocityNedYaw
+from mavsdk.asyncio.plugins.offboard import Attitude, OffboardAsync, PositionNedYaw, VelocityNedYaw
 from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
@@ -239,6 +239,18 @@ async def test_offboard_position_and_velocity(sitl: Sitl) -> None:
         await first(telemetry.subscribe_flight_mode(), lambda m: m.name == "HOLD", 10.0)
         await first(
             telemetry.subscribe_velocity_ned(), lambda v: math.hypot(v.north_m_s, v.east_m_s) < 0.2, 30.0
+        )
+        # attitude control (SET_ATTITUDE_TARGET): a 6° roll at about hover thrust, facing east
+        await offboard.set_attitude(Attitude(6.0, 0.0, 90.0, 0.53))
+        await offboard.start()
+        rolled = await first(
+            telemetry.subscribe_attitude_euler(), lambda a: abs(a.roll_deg - 6.0) < 0.5, 10.0
+        )
+        assert abs(rolled.pitch_deg) < 1.0
+        assert abs(math.remainder(rolled.yaw_deg - 90.0, 360.0)) < 2.0
+        await offboard.stop()
+        await first(
+            telemetry.subscribe_velocity_ned(), lambda v: math.hypot(v.north_m_s, v.east_m_s) < 0.2, 60.0
         )
         await action.land()
         await first(telemetry.subscribe_armed(), lambda a: not a, 120.0)
