@@ -17,11 +17,18 @@ from pymavlink import mavutil
 
 
 def command(conn: mavutil.mavfile, cmd: int, *params: float) -> int:
-    """COMMAND_LONG and its COMMAND_ACK result (3 tries of 1 s)."""
+    """COMMAND_LONG and its final COMMAND_ACK result (3 tries of 1 s; IN_PROGRESS waits up to 60 s)."""
     p = [*params, *([math.nan] * (7 - len(params)))]
     for _ in range(3):
         conn.mav.command_long_send(conn.target_system, conn.target_component, cmd, 0, *p)
         ack = conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=1.0)
+        deadline = time.monotonic() + 60.0
+        while (
+            ack is not None
+            and ack.result == mavutil.mavlink.MAV_RESULT_IN_PROGRESS
+            and time.monotonic() < deadline
+        ):
+            ack = conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=12.0)  # a long action
         if ack is not None and ack.command == cmd:
             return int(ack.result)
     raise SystemExit(f"no COMMAND_ACK for command {cmd}")

@@ -73,6 +73,16 @@ _ATT_IGNORE_ATTITUDE = 1 << 7
 
 
 @dataclass(slots=True)
+class _Pending:
+    msg: MAVLinkMessage
+    sender: Address
+    next_us: int
+
+
+_PROGRESS_PERIOD_US = 1_000_000
+
+
+@dataclass(slots=True)
 class _Stream:
     interval_us: int
     next_us: int = 0
@@ -119,6 +129,7 @@ class VehicleService:
         self._next_heartbeat_us = 0
         self._recent: dict[bytes, tuple[float, list[Outgoing]]] = {}
         self._last_key: dict[tuple[int, int], bytes] = {}
+        self._pending: dict[tuple[int, int], _Pending] = {}
         self._pending_text: list[str] = []
         self.commands_handled = 0
 
@@ -205,6 +216,9 @@ class VehicleService:
         origin = (msg.get_srcSystem(), msg.get_srcComponent())
         if cached is not None and self._last_key.get(origin) == key:
             # a retransmit repeats the sender's latest command: the same answer, no second run
+            pending = self._pending.get(origin)
+            if pending is not None and pending.msg.command == msg.command:
+                return [self._ack(msg, m2.MAV_RESULT_IN_PROGRESS, sender, self._nav.takeoff_progress())]
             return [o for o in cached[1] if o.msg.get_type() == "COMMAND_ACK"]
         self.commands_handled += 1
         out = self._dispatch(msg, sender, self._clock_us())
@@ -247,7 +261,12 @@ class VehicleService:
                         msg, sender, "Takeoff: no home altitude yet", m2.MAV_RESULT_TEMPORARILY_REJECTED
                     )
                 rel = alt - home_amsl
-            return self._outcome(msg, nav.takeoff(now_us, state, rel), sender)
+            outcome = nav.takeoff(now_us, state, rel)
+            if not outcome.ok:
+                return self._outcome(msg, outcome, sender)
+            # a long action: IN_PROGRESS now and about every second, the final result when the climb ends
+            self._pending[(msg.get_srcSystem(), msg.get_srcComponent())] = _Pending(msg, sender, 0)
+            return [self._ack(msg, m2.MAV_RESULT_IN_PROGRESS, sender, 0)]
         if cmd == m2.MAV_CMD_NAV_LAND:
             return self._outcome(msg, nav.land(now_us, state), sender)
         if cmd == m2.MAV_CMD_NAV_RETURN_TO_LAUNCH:
@@ -539,9 +558,29 @@ class VehicleService:
 
     # --- streams -----------------------------------------------------------------------------------
 
-    def poll(self, now_us: int) -> list[Outgoing]:
-        """HEARTBEAT at 1 Hz and every stream whose interval has passed."""
+    def _progress(self, now_us: int) -> list[Outgoing]:
+        """IN_PROGRESS / final COMMAND_ACKs of running long actions (NAV_TAKEOFF)."""
         out: list[Outgoing] = []
+        nav = self._nav
+        for origin, pending in list(self._pending.items()):
+            if nav.mode is FlightMode.AUTO_TAKEOFF and nav.armed:
+                if now_us >= pending.next_us:
+                    pending.next_us = now_us + _PROGRESS_PERIOD_US
+                    out.append(
+                        self._ack(
+                            pending.msg, m2.MAV_RESULT_IN_PROGRESS, pending.sender, nav.takeoff_progress()
+                        )
+                    )
+                continue
+            done = nav.armed and nav.mode in (FlightMode.AUTO_LOITER, FlightMode.POSCTL)
+            result = m2.MAV_RESULT_ACCEPTED if done else m2.MAV_RESULT_FAILED
+            out.append(self._ack(pending.msg, result, pending.sender, 100 if done else 0))
+            del self._pending[origin]
+        return out
+
+    def poll(self, now_us: int) -> list[Outgoing]:
+        """HEARTBEAT at 1 Hz, long-action progress, and every stream whose interval has passed."""
+        out: list[Outgoing] = self._progress(now_us) if self._pending else []
         snap: TelemetrySnapshot | None = None
         if now_us >= self._next_heartbeat_us or now_us + 2_000_000 < self._next_heartbeat_us:
             snap = self._snapshot()

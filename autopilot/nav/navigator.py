@@ -242,6 +242,14 @@ class Navigator:
         self._hold = sm.pos_enu_m if sm is not None else state.pos_enu_m
         self._hold_yaw = _yaw_of(state)
 
+    def takeoff_progress(self) -> int:
+        """Climb progress of AUTO.TAKEOFF in percent (for COMMAND_ACK IN_PROGRESS)."""
+        if self._takeoff_z is None or self.home is None or self._smoother is None:
+            return 0
+        climb = self._takeoff_z - self.home.pos_enu_m[2]
+        done = self._smoother.pos_enu_m[2] - self.home.pos_enu_m[2]
+        return max(0, min(99, round(100.0 * done / climb))) if climb > 0 else 0
+
     @property
     def in_air(self) -> bool:
         """Flying (not on the ground)."""

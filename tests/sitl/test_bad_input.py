@@ -786,7 +786,8 @@ def test_nan_in_reserved_params_takeoff_and_land_behave_normally(sitl: Sitl) -> 
         arm = gcs.command(m2.MAV_CMD_COMPONENT_ARM_DISARM, 1, 0, NAN, NAN, NAN, NAN, NAN)
         assert arm.result == ACCEPTED, arm.describe()
         takeoff = gcs.command(m2.MAV_CMD_NAV_TAKEOFF, NAN, NAN, NAN, NAN, NAN, NAN, NAN)
-        assert takeoff.result == ACCEPTED, takeoff.describe()
+        # a long action: IN_PROGRESS first, the final ACCEPTED when the climb is done
+        assert takeoff.result == m2.MAV_RESULT_IN_PROGRESS, takeoff.describe()
         assert gcs.state().custom_mode == (4 << 16) | (2 << 24)  # AUTO.TAKEOFF
         land = gcs.command(m2.MAV_CMD_NAV_LAND, NAN, NAN, NAN, NAN, NAN, NAN, NAN)
         assert land.result == ACCEPTED, land.describe()

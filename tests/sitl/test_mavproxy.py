@@ -196,13 +196,12 @@ def test_params_arm_takeoff_modes_land(session: Session) -> None:
 
     # arm: the ACK, then the armed flag in HEARTBEAT
     mp.command("arm throttle", r"Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED$", r"^(\S+> )*ARMED$")
-    # take off to MIS_TAKEOFF_ALT (param7 NaN); the vehicle reports completion in a STATUSTEXT
-    mp.command(
-        "long NAV_TAKEOFF 0 0 0 nan nan nan nan",
-        r"Got COMMAND_ACK: NAV_TAKEOFF: ACCEPTED$",
-        r"AP: Takeoff complete: holding$",
-        timeout_s=30.0,
-    )
+    # take off to MIS_TAKEOFF_ALT (param7 NaN): a long action, acked IN_PROGRESS while it climbs; the end
+    # comes as a STATUSTEXT and the final ACCEPTED (in either order)
+    takeoff_mark = mp.send("long NAV_TAKEOFF 0 0 0 nan nan nan nan")
+    mp.expect(r"Got COMMAND_ACK: NAV_TAKEOFF: IN_PROGRESS$", takeoff_mark, 10.0)
+    mp.expect(r"AP: Takeoff complete: holding$", takeoff_mark, 30.0)
+    mp.expect(r"Got COMMAND_ACK: NAV_TAKEOFF: ACCEPTED$", takeoff_mark, 10.0)
     mp.command(POSCTL, r"Got COMMAND_ACK: DO_SET_MODE: ACCEPTED$", r"Mode POSCTL$")
     # altitude from the GLOBAL_POSITION_INT stream as MAVProxy prints it (relative_alt in mm)
     since = mp.send("watch GLOBAL_POSITION_INT")
