@@ -510,6 +510,8 @@ class FlightController:
             now_us = self.clock.now_us()
             self.health.record(next_us, now_us)
             self._tick(k, now_us)
+            if self.ground is not None:
+                self.ground.poll_if_due()  # telemetry right after a tick, never just before one
             k += 1
             next_us += self.period_us
             if now_us - next_us > self.period_us:  # missed whole periods: resynchronise, don't burst

@@ -48,6 +48,7 @@ class GroundInterface:
         self._vehicle: dict[str, VehicleService] = {}
         self._shared = list(shared_services)
         self._route: dict[Address, MavlinkUdpLink] = {}
+        self._last_poll_us = 0
         for cfg in links:
             codec = MavlinkCodec(system_id, 1)
             link = MavlinkUdpLink(cfg, codec, self._on_message)
@@ -117,12 +118,25 @@ class GroundInterface:
         for service in self._shared:
             self._send(service.poll(now), None)
 
+    def poll_if_due(self) -> None:
+        """Poll when :data:`POLL_PERIOD_S` has passed since the last poll.
+
+        The control loop calls this right after each tick, so telemetry work fills the gap between
+        ticks instead of landing on a tick's start; :meth:`run` covers the time the loop is not running.
+        """
+        now = wall_us()
+        if now - self._last_poll_us < POLL_PERIOD_S * 1e6:
+            return
+        self._last_poll_us = now
+        try:
+            self.poll()
+        except Exception:  # a bug in one service must not take the vehicle down; it is logged
+            log.exception("ground interface poll failed")
+
     async def run(self, stop: asyncio.Event) -> None:
-        """Poll every :data:`POLL_PERIOD_S` until ``stop`` is set."""
+        """Poll until ``stop`` is set whenever the control loop has not done so recently."""
         while not stop.is_set():
-            try:
-                self.poll()
-            except Exception:  # a bug in one service must not take the vehicle down; it is logged
-                log.exception("ground interface poll failed")
+            if wall_us() - self._last_poll_us > 4 * POLL_PERIOD_S * 1e6:
+                self.poll_if_due()  # the control loop is not running (no simulator yet, or lost)
             with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(stop.wait(), POLL_PERIOD_S)
+                await asyncio.wait_for(stop.wait(), 2 * POLL_PERIOD_S)

@@ -125,7 +125,8 @@ class VehicleService:
         self._mission_current = mission_current
         rates = dict(DEFAULT_STREAMS_HZ if streams_hz is None else streams_hz)
         self._defaults = {mid: round(1e6 / hz) for mid, hz in rates.items() if hz > 0}
-        self._streams = {mid: _Stream(us) for mid, us in self._defaults.items()}
+        # staggered first due times, so streams of equal rate do not all fall due in the same poll
+        self._streams = {mid: _Stream(us, i * 7_919) for i, (mid, us) in enumerate(self._defaults.items())}
         self._next_heartbeat_us = 0
         self._recent: dict[bytes, tuple[float, list[Outgoing]]] = {}
         self._last_key: dict[tuple[int, int], bytes] = {}
