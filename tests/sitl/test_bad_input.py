@@ -788,7 +788,8 @@ def test_nan_in_reserved_params_takeoff_and_land_behave_normally(sitl: Sitl) -> 
         takeoff = gcs.command(m2.MAV_CMD_NAV_TAKEOFF, NAN, NAN, NAN, NAN, NAN, NAN, NAN)
         # a long action: IN_PROGRESS first, the final ACCEPTED when the climb is done
         assert takeoff.result == m2.MAV_RESULT_IN_PROGRESS, takeoff.describe()
-        assert gcs.state().custom_mode == (4 << 16) | (2 << 24)  # AUTO.TAKEOFF
+        # AUTO.TAKEOFF, or already AUTO.LOITER: in lockstep a 2.5 m climb can end before the next heartbeat
+        assert gcs.state().custom_mode in ((4 << 16) | (2 << 24), _AUTO_LOITER)
         land = gcs.command(m2.MAV_CMD_NAV_LAND, NAN, NAN, NAN, NAN, NAN, NAN, NAN)
         assert land.result == ACCEPTED, land.describe()
         # AUTO.LAND until the land detector sees the touchdown (it barely left the ground), then disarmed
