@@ -20,7 +20,9 @@ p99 and max of the per-period sums, and the estimate's accuracy against the trut
 
 ``--baseline PATH`` measures the same flight (same seed) with the estimator of another checkout, e.g.
 ``git worktree add /tmp/est_old <commit>``, by running this script in a child process with ``PATH``
-first on ``PYTHONPATH``, and prints both side by side with the speed-up.
+first on ``PYTHONPATH``, and prints both side by side with the speed-up. The two are interleaved, one
+pass of each per round for ``--repeat`` rounds, so a change in machine load hits both alike; on a
+shared machine pinning helps too (``taskset -c 1 python tools/bench_estimator.py ...``).
 """
 
 from __future__ import annotations
@@ -145,7 +147,7 @@ def measure(steps: list[Step]) -> dict[str, Any]:
         gc.set_threshold(700, 10, 10)
     n = len(steps)
     calls["on_imu"] = calls["on_mag"] = calls["on_baro"] = calls["state"] = n
-    k0 = round(CONVERGENCE_S * 1e6 / PERIOD_US)
+    k0 = min(round(CONVERGENCE_S * 1e6 / PERIOD_US), n - 1)
     pos_sq = [math.dist(v.pos_enu_m, s.pos_enu_m) ** 2 for v, s in zip(states[k0:], steps[k0:], strict=True)]
     vel_sq = [
         math.dist(v.vel_enu_m_s, s.vel_enu_m_s) ** 2 for v, s in zip(states[k0:], steps[k0:], strict=True)
@@ -190,18 +192,18 @@ def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
-def run_here(seconds: float, repeat: int, seed: int) -> dict[str, Any]:
-    """Fly once, measure ``repeat`` times with this interpreter's estimator."""
+def run_here(seconds: float, repeat: int, seed: int) -> list[dict[str, Any]]:
+    """Fly once, measure ``repeat`` times with this interpreter's estimator; the raw runs."""
     steps = flight(seconds, seed)
     measure(steps[: len(steps) // 4])  # warm-up: imports, caches, first-call paths
-    return summarise([measure(steps) for _ in range(repeat)])
+    return [measure(steps) for _ in range(repeat)]
 
 
-def run_baseline(path: Path, seconds: float, repeat: int, seed: int) -> dict[str, Any]:
-    """The same measurement in a child process whose ``autopilot``/``sitl`` come from ``path``."""
+def run_baseline(path: Path, seconds: float, seed: int) -> dict[str, Any]:
+    """One measurement in a child process whose ``autopilot``/``sitl`` come from ``path``."""
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(path.resolve()), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
-    args = ["--seconds", str(seconds), "--repeat", str(repeat), "--seed", str(seed), "--json"]
+    args = ["--seconds", str(seconds), "--repeat", "1", "--seed", str(seed), "--json"]
     out = subprocess.run(
         [sys.executable, str(Path(__file__).resolve()), *args],
         env=env,
@@ -211,8 +213,8 @@ def run_baseline(path: Path, seconds: float, repeat: int, seed: int) -> dict[str
         text=True,
         timeout=1800,
     )
-    result: dict[str, Any] = json.loads(out.stdout)
-    return result
+    runs: list[dict[str, Any]] = json.loads(out.stdout)
+    return runs[0]
 
 
 def _print(columns: list[tuple[str, dict[str, Any]]]) -> None:
@@ -255,19 +257,25 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.seconds < 20.0:
         ap.error("--seconds must be at least 20 (the flight has to leave the hover)")
-    here = run_here(args.seconds, max(1, args.repeat), args.seed)
+    repeat = max(1, args.repeat)
     if args.json:
-        json.dump(here, sys.stdout)
+        json.dump(run_here(args.seconds, repeat, args.seed), sys.stdout)
         return 0
+    if args.baseline is None:
+        columns = [("this", summarise(run_here(args.seconds, repeat, args.seed)))]
+    else:
+        # interleaved, one pass each per round, so that a change in machine load hits both alike
+        before: list[dict[str, Any]] = []
+        after: list[dict[str, Any]] = []
+        for _ in range(repeat):
+            before.append(run_baseline(args.baseline, args.seconds, args.seed))
+            after += run_here(args.seconds, 1, args.seed)
+        columns = [("before", summarise(before)), ("after", summarise(after))]
+    first = columns[-1][1]
     print(
-        f"estimator benchmark: {args.seconds:g} s simulated flight, {here['steps']} periods of "
-        f"{PERIOD_US} µs, seed {args.seed}, fastest of {args.repeat} passes, python {here['python']}"
+        f"estimator benchmark: {args.seconds:g} s simulated flight, {first['steps']} periods of "
+        f"{PERIOD_US} µs, seed {args.seed}, fastest of {repeat} passes, python {first['python']}"
     )
-    columns = [("after" if args.baseline else "this", here)]
-    if args.baseline is not None:
-        columns.insert(
-            0, ("before", run_baseline(args.baseline, args.seconds, max(1, args.repeat), args.seed))
-        )
     _print(columns)
     return 0
 

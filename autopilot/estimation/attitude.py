@@ -6,9 +6,24 @@ Nominal state (plain floats): attitude ``q_enu_flu`` (Hamilton, body FLU → wor
 * ``δθ`` [rad, FLU]: body-frame small rotation, ``q_true = q ⊗ Exp(δθ)``;
 * ``δb_g`` [rad/s, FLU]: gyro-bias error, ``b_true = b_g + δb_g``.
 
-Propagation with the bias-corrected gyro ``ω̂ = ω_m − b_g`` over ``dt``:
-``q ← q ⊗ Exp(ω̂ dt)``, and for the error ``δθ⁺ = Exp(ω̂ dt)ᵀ δθ − dt δb_g``, ``δb_g⁺ = δb_g``, with
-process noise ``σ_g² dt`` (angle random walk) and ``σ_bg² dt`` (bias random walk).
+Propagation runs at two rates, as in PX4 EKF2 (IMU down-sampling to the ``EKF2_PREDICT_US`` filter
+period, ``src/modules/ekf2/EKF/imu_down_sampler/imu_down_sampler.cpp``, with the output at IMU rate,
+``output_predictor/output_predictor.cpp``) and in the error-state filter of Solà, *Quaternion
+kinematics for the error-state Kalman filter* (2017), §5 and §7:
+
+* nominal state, every gyro sample (:meth:`AttitudeMekf.propagate`, plain floats): with the
+  bias-corrected gyro ``ω̂ = ω_m − b_g`` over ``dt``, ``q ← q ⊗ Exp(ω̂ dt)``. This is the output;
+* error covariance, once per filter interval ``T`` (:meth:`AttitudeMekf.flush`, filterpy
+  ``predict``): the per-sample model ``δθ⁺ = Exp(ω̂ dt)ᵀ δθ − dt δb_g``, ``δb_g⁺ = δb_g`` composed
+  over the interval. ``Φ_θθ = ΔRᵀ`` with ``ΔR`` the rotation of the accumulated delta quaternion
+  ``Δq = q_start⁻¹ ⊗ q`` (exact: the product of the per-sample ``Exp(ω̂ dt)ᵀ``), and
+  ``Φ_θb = −T (I − ½[Δθ]×)`` with ``Δθ`` the rotation vector of ``Δq`` (first order in ``Δθ``; for a
+  constant rate the exact value is ``−∫₀ᵀ Exp(−ω̂ s) ds``). Process noise ``σ_g² T`` (angle random
+  walk) and ``σ_bg² T`` (bias random walk); the bias noise's leak into δθ within one interval is of
+  order ``σ_bg² T³`` and left out.
+
+Every fusion (and every change of the nominal attitude other than propagation) first brings the
+covariance up to the latest sample, so updates always see the covariance of the time they fuse at.
 
 Measurements, each an innovation ``y`` with Jacobian ``H = ∂y/∂(δθ, δb_g)``:
 
@@ -32,7 +47,7 @@ import math
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
-from autopilot.estimation._kalman import FloatArray, UpdateResult, gated_update
+from autopilot.estimation._kalman import FloatArray, UpdateResult, gated_update, small_inv
 from autopilot.estimation.config import EstimatorConfig
 from autopilot.rotation import (
     QUAT_IDENTITY,
@@ -42,6 +57,7 @@ from autopilot.rotation import (
     cross,
     mat_mul,
     matrix_to_quat,
+    quat_conjugate,
     quat_multiply,
     quat_normalize,
     quat_rotate,
@@ -51,6 +67,7 @@ from autopilot.rotation import (
 
 _ZERO3: Vec3 = (0.0, 0.0, 0.0)
 _SMALL_ANGLE_RAD = 1e-9
+_SMALL_ANGLE_SQ = _SMALL_ANGLE_RAD * _SMALL_ANGLE_RAD
 _MIN_ALIGN_NORM = 1e-6
 """TRIAD is degenerate when ``|u × m|`` (unit vectors) falls below this: field along "up"."""
 
@@ -109,6 +126,10 @@ def align_triad(accel_flu_m_s2: Vec3, mag_flu_gauss: Vec3, mag_ref_enu_gauss: Ve
 class AttitudeMekf:
     """Multiplicative EKF for attitude and gyro bias (see the module docstring for the model).
 
+    The nominal attitude moves with every :meth:`propagate`; the error covariance is predicted by
+    :meth:`flush`, which the caller runs once per filter interval, and which every update and reset
+    here runs first (a no-op when nothing was propagated since the last one).
+
     Args:
         config: tuning; the noise densities, limits and initial uncertainties are read from it.
     """
@@ -118,14 +139,15 @@ class AttitudeMekf:
         "_H1",
         "_H3",
         "_H3t",
-        "_I6",
         "_Q",
         "_R3",
         "_bias",
         "_cfg",
-        "_dt_cached_s",
         "_kf",
+        "_pending_s",
         "_q",
+        "_q_start",
+        "_q_t_s",
         "_rate",
         "_z3",
         "initialised",
@@ -134,16 +156,18 @@ class AttitudeMekf:
     def __init__(self, config: EstimatorConfig) -> None:
         self._cfg = config
         self._kf = KalmanFilter(dim_x=6, dim_z=3)
+        self._kf.inv = small_inv
         self._F: FloatArray = np.eye(6)
         self._Q: FloatArray = np.zeros((6, 6))
         self._H3: FloatArray = np.zeros((3, 6))
         self._H3t: FloatArray = np.zeros((3, 6))
         self._H1: FloatArray = np.zeros((1, 6))
-        self._I6: FloatArray = np.eye(6)
         self._R3: FloatArray = np.zeros((3, 3))
         self._z3: FloatArray = np.zeros((3, 1))
-        self._dt_cached_s = -1.0
+        self._q_t_s = -1.0
         self._q: Quat = QUAT_IDENTITY
+        self._q_start: Quat = QUAT_IDENTITY
+        self._pending_s = 0.0
         self._bias: Vec3 = _ZERO3
         self._rate: Vec3 = _ZERO3
         self.initialised = False
@@ -152,7 +176,7 @@ class AttitudeMekf:
 
     @property
     def q_enu_flu(self) -> Quat:
-        """Attitude estimate, body FLU → world ENU."""
+        """Attitude estimate at the latest gyro sample, body FLU → world ENU."""
         return self._q
 
     @property
@@ -165,13 +189,18 @@ class AttitudeMekf:
         """Gyro bias estimate [rad/s, FLU]."""
         return self._bias
 
+    @property
+    def pending_s(self) -> float:
+        """Gyro time propagated since the covariance was last predicted [s]."""
+        return self._pending_s
+
     def attitude_std_rad(self) -> Vec3:
-        """√diag of the δθ covariance [rad, FLU]."""
+        """√diag of the δθ covariance [rad, FLU], as of the last covariance prediction or update."""
         d = np.sqrt(np.diag(self._kf.P)[0:3]).tolist()
         return (d[0], d[1], d[2])
 
     def gyro_bias_std_rad_s(self) -> Vec3:
-        """√diag of the gyro-bias covariance [rad/s, FLU]."""
+        """√diag of the gyro-bias covariance [rad/s, FLU], as of the last prediction or update."""
         d = np.sqrt(np.diag(self._kf.P)[3:6]).tolist()
         return (d[0], d[1], d[2])
 
@@ -179,16 +208,15 @@ class AttitudeMekf:
         """Forget everything: uninitialised, identity attitude, zero bias."""
         self._kf.x = np.zeros((6, 1))
         self._kf.P = np.eye(6)
-        self._q = QUAT_IDENTITY
+        self._set_q(QUAT_IDENTITY)
         self._bias = _ZERO3
         self._rate = _ZERO3
-        self._dt_cached_s = -1.0
         self.initialised = False
 
     def initialise(self, q_enu_flu: Quat) -> None:
         """Start from ``q_enu_flu`` with the configured initial uncertainties and zero bias."""
         c = self._cfg
-        self._q = quat_normalize(q_enu_flu)
+        self._set_q(quat_normalize(q_enu_flu))
         self._bias = _ZERO3
         self._rate = _ZERO3
         self._kf.x = np.zeros((6, 1))
@@ -204,12 +232,20 @@ class AttitudeMekf:
         )
         self.initialised = True
 
+    def _set_q(self, q: Quat) -> None:
+        """Replace the nominal attitude (not by propagation): restarts the covariance interval, so
+        only call it right after :meth:`flush` (or when the covariance is being reset)."""
+        self._q = q
+        self._q_start = q
+        self._pending_s = 0.0
+
     def realign_tilt(self, accel_flu_m_s2: Vec3) -> bool:
         """Reset roll/pitch so that "up" is along ``accel_flu_m_s2`` (the smallest rotation), and
         widen the tilt covariance to ``init_tilt_std_rad``. Returns False for a zero vector."""
         f = _unit(accel_flu_m_s2)
         if f is None:
             return False
+        self.flush()
         h = self._up_in_body()
         axis = cross(f, h)  # Exp(δ) turns f onto h, so that the new R̂ᵀẑ = Exp(−δ) h = f
         s = math.sqrt(axis[0] ** 2 + axis[1] ** 2 + axis[2] ** 2)
@@ -217,14 +253,17 @@ class AttitudeMekf:
         angle = math.atan2(s, c)
         if s > _SMALL_ANGLE_RAD:
             k = math.sin(0.5 * angle) / s
-            self._q = quat_normalize(
-                quat_multiply(self._q, (math.cos(0.5 * angle), axis[0] * k, axis[1] * k, axis[2] * k))
+            self._set_q(
+                quat_normalize(
+                    quat_multiply(self._q, (math.cos(0.5 * angle), axis[0] * k, axis[1] * k, axis[2] * k))
+                )
             )
         self._widen(self._cfg.init_tilt_std_rad, vertical=False)
         return True
 
     def widen_tilt(self) -> None:
         """Add ``init_tilt_std_rad²`` of roll/pitch variance (a gate kept rejecting tilt updates)."""
+        self.flush()
         self._widen(self._cfg.init_tilt_std_rad, vertical=False)
 
     def realign_heading(self, heading_error_rad: float) -> None:
@@ -246,54 +285,87 @@ class AttitudeMekf:
 
     def rotate_about_world_z(self, angle_rad: float) -> None:
         """Turn the estimate by ``angle_rad`` about world z (a change of magnetic reference)."""
+        self.flush()
         half = 0.5 * angle_rad
-        self._q = quat_normalize(quat_multiply((math.cos(half), 0.0, 0.0, math.sin(half)), self._q))
+        self._set_q(quat_normalize(quat_multiply((math.cos(half), 0.0, 0.0, math.sin(half)), self._q)))
 
     # --- propagation ------------------------------------------------------------------------------------
 
-    def _set_dt(self, dt_s: float) -> None:
-        c = self._cfg
-        F, Q = self._F, self._Q
-        F[0, 3] = F[1, 4] = F[2, 5] = -dt_s
-        qg = c.gyro_noise_density_rad_s_sqrt_hz**2 * dt_s
-        qb = c.gyro_bias_rw_rad_s2_sqrt_hz**2 * dt_s
-        Q[0, 0] = Q[1, 1] = Q[2, 2] = qg
-        Q[3, 3] = Q[4, 4] = Q[5, 5] = qb
-        self._dt_cached_s = dt_s
+    def propagate(self, gyro_flu_rad_s: Vec3, dt_s: float) -> None:
+        """Integrate one gyro sample [rad/s, FLU] over ``dt_s`` [s] into the nominal attitude.
 
-    def predict(self, gyro_flu_rad_s: Vec3, dt_s: float) -> None:
-        """Integrate one gyro sample over ``dt_s`` [s] (nominal quaternion and error covariance)."""
+        Plain float arithmetic, every IMU sample; the covariance waits for :meth:`flush`. The
+        quaternion is renormalised there (a product of unit quaternions drifts from unit norm only
+        by rounding, ~1e-16 per sample).
+        """
         bx, by, bz = self._bias
         wx, wy, wz = gyro_flu_rad_s[0] - bx, gyro_flu_rad_s[1] - by, gyro_flu_rad_s[2] - bz
         self._rate = (wx, wy, wz)
         tx, ty, tz = wx * dt_s, wy * dt_s, wz * dt_s
-        angle = math.sqrt(tx * tx + ty * ty + tz * tz)
-        if angle > _SMALL_ANGLE_RAD:
+        angle_sq = tx * tx + ty * ty + tz * tz
+        if angle_sq > _SMALL_ANGLE_SQ:
+            angle = math.sqrt(angle_sq)
+            dw = math.cos(0.5 * angle)
             s = math.sin(0.5 * angle) / angle
-            dq: Quat = (math.cos(0.5 * angle), tx * s, ty * s, tz * s)
         else:
-            dq = (1.0, 0.5 * tx, 0.5 * ty, 0.5 * tz)
-        qw, qx, qy, qz = quat_multiply(self._q, dq)
+            dw, s = 1.0, 0.5
+        dx, dy, dz = tx * s, ty * s, tz * s
+        qw, qx, qy, qz = self._q
+        self._q = (
+            qw * dw - qx * dx - qy * dy - qz * dz,
+            qw * dx + qx * dw + qy * dz - qz * dy,
+            qw * dy - qx * dz + qy * dw + qz * dx,
+            qw * dz + qx * dy - qy * dx + qz * dw,
+        )
+        self._pending_s += dt_s
+
+    def _set_noise(self, t_s: float) -> None:
+        c = self._cfg
+        Q = self._Q
+        Q[0, 0] = Q[1, 1] = Q[2, 2] = c.gyro_noise_density_rad_s_sqrt_hz**2 * t_s
+        Q[3, 3] = Q[4, 4] = Q[5, 5] = c.gyro_bias_rw_rad_s2_sqrt_hz**2 * t_s
+        self._q_t_s = t_s
+
+    def flush(self) -> None:
+        """Predict the error covariance over everything propagated since the last call (filterpy
+        ``predict`` with the interval's transition, see the module docstring); no-op if nothing was."""
+        t_s = self._pending_s
+        if t_s == 0.0:
+            return
+        qw, qx, qy, qz = self._q
         n = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-        self._q = (qw * n, qx * n, qy * n, qz * n)
-        if dt_s != self._dt_cached_s:
-            self._set_dt(dt_s)
-        # Φ_θθ = Exp(ω̂ dt)ᵀ: the rotation matrix of dq, transposed
+        q = (qw * n, qx * n, qy * n, qz * n)
+        dq = quat_multiply(quat_conjugate(self._q_start), q)
+        self._set_q(q)
+        if dq[0] < 0.0:
+            dq = (-dq[0], -dq[1], -dq[2], -dq[3])
         r = quat_to_matrix(dq)
+        hx, hy, hz = t_s * dq[1], t_s * dq[2], t_s * dq[3]  # ½ T Δθ, with Δθ ≈ 2 vec(Δq)
         F = self._F
+        # Φ_θθ = ΔRᵀ
         F[0, 0], F[0, 1], F[0, 2] = r[0], r[3], r[6]
         F[1, 0], F[1, 1], F[1, 2] = r[1], r[4], r[7]
         F[2, 0], F[2, 1], F[2, 2] = r[2], r[5], r[8]
+        # Φ_θb = −T I + ½ T [Δθ]×
+        F[0, 3], F[0, 4], F[0, 5] = -t_s, -hz, hy
+        F[1, 3], F[1, 4], F[1, 5] = hz, -t_s, -hx
+        F[2, 3], F[2, 4], F[2, 5] = -hy, hx, -t_s
+        if t_s != self._q_t_s:
+            self._set_noise(t_s)
         self._kf.predict(F=F, Q=self._Q)
 
     # --- measurement updates ------------------------------------------------------------------------------
 
-    def _inject(self) -> None:
-        """Move the fused error into the nominal state and zero the error state."""
-        kf = self._kf
-        dx = kf.x[:, 0].tolist()
-        dq: Quat = (1.0, 0.5 * dx[0], 0.5 * dx[1], 0.5 * dx[2])
-        self._q = quat_normalize(quat_multiply(self._q, dq))
+    def _inject(self, dx: list[float]) -> None:
+        """Move a fused error ``(δθ, δb_g)`` into the nominal state (the error state stays zero)."""
+        qw, qx, qy, qz = self._q
+        ex, ey, ez = 0.5 * dx[0], 0.5 * dx[1], 0.5 * dx[2]  # q ⊗ (1, ½δθ), then normalised
+        w = qw - qx * ex - qy * ey - qz * ez
+        x = qw * ex + qx + qy * ez - qz * ey
+        y = qw * ey - qx * ez + qy + qz * ex
+        z = qw * ez + qx * ey - qy * ex + qz
+        n = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+        self._set_q((w * n, x * n, y * n, z * n))
         lim = self._cfg.gyro_bias_limit_rad_s
         b = self._bias
         self._bias = (
@@ -301,6 +373,11 @@ class AttitudeMekf:
             min(lim, max(-lim, b[1] + dx[4])),
             min(lim, max(-lim, b[2] + dx[5])),
         )
+
+    def _inject_filter_state(self) -> None:
+        """Inject the filterpy filter's ``x`` after an update and zero it again."""
+        kf = self._kf
+        self._inject(kf.x[:, 0].tolist())
         kf.x.fill(0.0)
 
     def _up_in_body(self) -> Vec3:
@@ -320,6 +397,7 @@ class AttitudeMekf:
         f = _unit(accel_flu_m_s2)
         if f is None:
             return None
+        self.flush()
         h1, h2, h3 = self._up_in_body()
         z, H, R = self._z3, self._H3, self._R3
         z[0, 0], z[1, 0], z[2, 0] = f[0] - h1, f[1] - h2, f[2] - h3
@@ -329,7 +407,7 @@ class AttitudeMekf:
         R[0, 0] = R[1, 1] = R[2, 2] = sigma_rad * sigma_rad
         result = gated_update(self._kf, z, H, R, gate_sigma)
         if result.accepted:
-            self._inject()
+            self._inject_filter_state()
         return result
 
     def fuse_heading(
@@ -340,9 +418,12 @@ class AttitudeMekf:
         A Schmidt ("consider") update: the innovation covariance and gain use the full Jacobian,
         tilt coupling included, but the gain is restricted to rotation about world vertical, for
         the attitude and the gyro bias alike, so the magnetometer corrects yaw and yaw-rate bias
-        only and never tilts the attitude. The covariance update is Joseph form, which holds for any
-        gain. (filterpy's ``update`` always applies the optimal gain, so this one update is written
-        out on the filter's ``x`` and ``P``.)
+        only and never tilts the attitude. (filterpy's ``update`` always applies the optimal gain,
+        so this one update is written out on the filter's ``P``.) The covariance update is the
+        Joseph form, valid for any gain ``K``, rearranged for a scalar measurement:
+        ``(I − K h)P(I − K h)ᵀ + r K Kᵀ = (P − c cᵀ/s) + s (K − c/s)(K − c/s)ᵀ`` with ``c = P hᵀ``
+        and ``s = h c + r`` (expand both sides): the optimal update plus the cost of the
+        sub-optimal gain, two outer products instead of three 6×6 products.
 
         Args:
             mag_flu_gauss: measured field [gauss, FLU].
@@ -353,6 +434,7 @@ class AttitudeMekf:
             None if the measured field has no horizontal component in the current estimate.
         """
         c = self._cfg
+        self.flush()
         m_w = quat_rotate(self._q, mag_flu_gauss)
         h_sq = m_w[0] * m_w[0] + m_w[1] * m_w[1]
         if not h_sq > 0.0:
@@ -369,19 +451,19 @@ class AttitudeMekf:
         H[0, 2] = a * R[2] + b * R[5] + R[8]
         kf = self._kf
         P = kf.P
-        PHt = P @ H.T
-        s_var = float(H[0] @ PHt[:, 0]) + r_var
+        cv = P @ H[0]  # c = P hᵀ
+        s_var = float(H[0] @ cv) + r_var
         ratio = abs(y) / math.sqrt(s_var)
         if not ratio <= gate_sigma:
             return UpdateResult(False, (y,), ratio)
-        K = PHt / s_var
-        u = self._up_in_body_array()
-        K[0:3, 0] = u * float(u @ K[0:3, 0])
-        K[3:6, 0] = u * float(u @ K[3:6, 0])
-        I_KH = self._I6 - K @ H
-        kf.P = I_KH @ P @ I_KH.T + r_var * (K @ K.T)
-        kf.x = K * y
-        self._inject()
+        k = (cv / s_var).tolist()  # the optimal gain, then its projection on world vertical
+        u0, u1, u2 = self._up_in_body()
+        ka = u0 * k[0] + u1 * k[1] + u2 * k[2]
+        kb = u0 * k[3] + u1 * k[4] + u2 * k[5]
+        gain = [u0 * ka, u1 * ka, u2 * ka, u0 * kb, u1 * kb, u2 * kb]
+        d = np.array(gain) - cv / s_var
+        kf.P = (P - np.outer(cv, cv) / s_var) + s_var * np.outer(d, d)
+        self._inject([g * y for g in gain])
         return UpdateResult(True, (y,), ratio)
 
     def fuse_tilt_aid(
@@ -395,6 +477,7 @@ class AttitudeMekf:
             sigma_m_s2: 1σ of the residual per axis [m/s²].
             gate_sigma: innovation gate [σ].
         """
+        self.flush()
         f1, f2, f3 = mean_accel_flu_m_s2
         skew: Mat3 = (0.0, -f3, f2, f3, 0.0, -f1, -f2, f1, 0.0)
         Hs = mat_mul(quat_to_matrix(self._q), skew)
@@ -408,5 +491,5 @@ class AttitudeMekf:
         R[0, 0] = R[1, 1] = R[2, 2] = sigma_m_s2 * sigma_m_s2
         result = gated_update(self._kf, z, H, R, gate_sigma)
         if result.accepted:
-            self._inject()
+            self._inject_filter_state()
         return result

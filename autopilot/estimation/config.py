@@ -19,6 +19,15 @@ class EstimatorConfig:
     Timing:
         imu_dt_max_s: longest IMU interval integrated in one step [s]; a longer gap (dropout) is
             integrated as this much, so one late sample cannot throw the state far.
+        filter_update_interval_us: period of the filters' covariance (and, for position, state)
+            prediction [µs], the role of PX4 EKF2's ``EKF2_PREDICT_US`` (default 10 000 µs there). The
+            nominal attitude, position and velocity — what :meth:`Estimator.state` returns — are
+            integrated with every IMU sample in plain floats; the filterpy ``predict`` of both filters
+            runs once per this interval on the accumulated delta angle / delta velocity, and before
+            every fusion, so updates always see the covariance of their own time. Between those, the
+            covariance lags the output by less than this interval (only ``status()`` shows it). The
+            default equals the fusion intervals below, so in steady flight each filter predicts once
+            per fusion; at 250 Hz IMU it spans 5 samples.
         accel_fusion_interval_us: period of the accelerometer gravity-direction update [µs]; the
             latest sample is fused, the ones in between only propagate.
         mag_fusion_interval_us: period of the magnetometer heading update [µs] (latest sample fused).
@@ -97,6 +106,7 @@ class EstimatorConfig:
 
     # timing
     imu_dt_max_s: float = 0.02
+    filter_update_interval_us: int = 20_000
     accel_fusion_interval_us: int = 20_000
     mag_fusion_interval_us: int = 20_000
     baro_fusion_interval_us: int = 20_000
@@ -147,6 +157,7 @@ class EstimatorConfig:
     def __post_init__(self) -> None:
         positive = (
             "imu_dt_max_s",
+            "filter_update_interval_us",
             "accel_fusion_interval_us",
             "mag_fusion_interval_us",
             "baro_fusion_interval_us",

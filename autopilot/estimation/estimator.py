@@ -5,10 +5,21 @@ the last IMU sample. Magnetometer and baro samples are fused at the filter time 
 fix is first carried from its own timestamp to the filter time with the IMU's delta-velocity
 history (so delivery latency up to ``gps_latency_max_s`` costs little), not by re-running the filter.
 
+Two rates, after PX4 EKF2 (IMU down-sampling to the ``EKF2_PREDICT_US`` filter period,
+``src/modules/ekf2/EKF/imu_down_sampler/imu_down_sampler.cpp``; output at IMU rate,
+``src/modules/ekf2/EKF/output_predictor/output_predictor.cpp``): every IMU sample moves the nominal
+attitude (gyro, bias-corrected) and the output position/velocity (accelerometer rotated to ENU) in
+plain floats, and :meth:`Estimator.state` returns those, current to the latest sample; the filterpy
+``predict`` of both filters runs once per ``filter_update_interval_us`` on the accumulated interval
+(and before any fusion), where its state agrees with the output, so the output only moves by what
+the corrections move it. See :mod:`~autopilot.estimation.attitude` and
+:mod:`~autopilot.estimation.position` for the interval models.
+
 Wiring (each arrow is a filterpy predict or update):
 
-* IMU (every sample): attitude MEKF propagation with the gyro; position KF propagation with the
-  accelerometer rotated to ENU with the attitude estimate, minus gravity; every
+* IMU (every sample): nominal attitude and output position/velocity integration; every
+  ``filter_update_interval_us`` the attitude MEKF covariance prediction and the position KF
+  prediction (with the accelerometer rotated to ENU with the attitude estimate, minus gravity); every
   ``accel_fusion_interval_us`` a gravity-direction update of the MEKF, down-weighted by the
   estimated manoeuvre acceleration and skipped above ``accel_gate_m_s2``.
 * Magnetometer: every ``mag_fusion_interval_us`` a heading update against the tilted-dipole field at
@@ -37,7 +48,7 @@ import pymap3d
 
 from autopilot.airframe import STANDARD_GRAVITY_M_S2
 from autopilot.environment import earth_field_enu_gauss, isa_altitude_m
-from autopilot.estimation._history import DeltaVelocityHistory, Integrals
+from autopilot.estimation._history import Integrals
 from autopilot.estimation._kalman import UpdateResult
 from autopilot.estimation.attitude import AttitudeMekf, align_triad
 from autopilot.estimation.config import EstimatorConfig
@@ -119,10 +130,10 @@ class Estimator:
         "_baro_sum_m",
         "_book",
         "_cfg",
+        "_filter_due_s",
         "_gps_last_valid_us",
         "_gps_pos_reject_since_us",
         "_gps_vel_reject_since_us",
-        "_hist",
         "_last_accel_flu",
         "_last_accel_fusion_us",
         "_last_baro_amsl_m",
@@ -142,7 +153,9 @@ class Estimator:
         self._cfg = config or EstimatorConfig()
         self._att = AttitudeMekf(self._cfg)
         self._pos = PositionKf(self._cfg)
-        self._hist = DeltaVelocityHistory(round(self._cfg.gps_latency_max_s * 1e6))
+        # a filter update is due once this much IMU time has been integrated since the last one; half a
+        # microsecond below the interval, since the sum of dt's in seconds carries rounding
+        self._filter_due_s = self._cfg.filter_update_interval_us * 1e-6 - 0.5e-6
         self._origin: tuple[float, float, float] | None = None
         self._origin_explicit = False
         self._mag_ref_enu_gauss: Vec3 = _ZERO3
@@ -290,16 +303,20 @@ class Estimator:
             self._att.initialise(q)
 
     def on_imu(self, sample: ImuSample) -> None:
-        """Integrate one IMU sample (accelerometer [m/s², FLU], gyro [rad/s, FLU])."""
+        """Integrate one IMU sample (accelerometer [m/s², FLU], gyro [rad/s, FLU]).
+
+        Every sample: nominal attitude, output position/velocity (plain floats). Once per
+        ``filter_update_interval_us``: the filterpy predictions; once per ``accel_fusion_interval_us``:
+        the gravity-direction update.
+        """
         accel, gyro = sample.accel_flu_m_s2, sample.gyro_flu_rad_s
-        book = self._book
         if not (_finite3(accel) and _finite3(gyro)):
-            book.imu_invalid += 1
+            self._book.imu_invalid += 1
             return
         t_us = sample.timestamp_us
         t_prev = self._t_us
         if t_prev is not None and t_us <= t_prev:
-            book.imu_invalid += 1
+            self._book.imu_invalid += 1
             return
         self._t_us = t_us
         att = self._att
@@ -310,31 +327,19 @@ class Estimator:
             return
         cfg = self._cfg
         dt_s = min((t_us - t_prev) * 1e-6, cfg.imu_dt_max_s)
-        att.predict(gyro, dt_s)
+        att.propagate(gyro, dt_s)
+        due_s = self._filter_due_s
+        pos = self._pos
+        if pos.initialised:
+            pos.propagate(t_us, accel, att.q_enu_flu, dt_s)
+            if pos.pending_s >= due_s:
+                pos.flush()
+        if att.pending_s >= due_s:
+            att.flush()
         last = self._last_accel_fusion_us
         if last is None or t_us - last >= cfg.accel_fusion_interval_us:
             self._last_accel_fusion_us = t_us
             self._fuse_gravity(accel, t_us)
-
-        pos = self._pos
-        if pos.initialised:
-            qw, qx, qy, qz = att.q_enu_flu
-            # u = R̂ f − g ẑ: the accelerometer in ENU (rotation written out, it runs at 250 Hz)
-            ax, ay, az = accel
-            tx = 2.0 * (qy * az - qz * ay)
-            ty = 2.0 * (qz * ax - qx * az)
-            tz = 2.0 * (qx * ay - qy * ax)
-            ux = ax + qw * tx + (qy * tz - qz * ty)
-            uy = ay + qw * ty + (qz * tx - qx * tz)
-            uz = az + qw * tz + (qx * ty - qy * tx) - _G
-            b_az = pos.accel_bias_z_m_s2
-            zx, zy, zz = 2.0 * (qx * qz + qw * qy), 2.0 * (qy * qz - qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy)
-            pos.predict((ux, uy, uz), (zx, zy, zz), dt_s)
-            self._hist.add(
-                t_us,
-                ((ux - zx * b_az) * dt_s, (uy - zy * b_az) * dt_s, (uz - zz * b_az) * dt_s),
-                (ax * dt_s, ay * dt_s, (az - b_az) * dt_s),
-            )
 
     def _fuse_gravity(self, accel_flu: Vec3, t_us: int) -> None:
         """Gravity-direction update, weighted by the manoeuvre estimate (see ``accel_gate_m_s2``)."""
@@ -504,13 +509,14 @@ class Estimator:
                 offset, self._baro_offset_pending = baro - origin[2] - pos_enu[2], False
             else:
                 offset, self._baro_offset_pending = 0.0, True
-            pos.initialise(pos_enu, gps_vel_enu, offset, std_h, std_v)
-            self._hist.clear(t_now)
+            pos.initialise(t_now, pos_enu, gps_vel_enu, offset, std_h, std_v)
             self._gps_last_valid_us = t_gps
             self._gps_pos_reject_since_us = self._gps_vel_reject_since_us = None
             self._aid_t0_us = None
             return
-        c_gps = self._hist.at(t_gps)
+        pos.flush()  # the filter, and its delta-velocity history, up to the latest IMU sample
+        hist = pos.history
+        c_gps = hist.at(t_gps)
         if c_gps is None:
             book.gps_stale += 1
             return
@@ -518,7 +524,7 @@ class Estimator:
         self._gps_last_valid_us = t_gps
         after_outage = last_valid is not None and (t_gps - last_valid) * 1e-6 > cfg.gps_outage_reset_s
         # propagate the fix from its timestamp to the filter time with the IMU's delta-velocity
-        c_now = self._hist.latest
+        c_now = hist.latest
         dvx, dvy, dvz = c_now[0] - c_gps[0], c_now[1] - c_gps[1], c_now[2] - c_gps[2]
         vel_enu = (gps_vel_enu[0] + dvx, gps_vel_enu[1] + dvy, gps_vel_enu[2] + dvz)
         pos_enu = (

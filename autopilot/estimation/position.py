@@ -9,9 +9,25 @@ world with the attitude estimate, minus gravity) and ``ẑ_b = R̂ ẑ`` (body z
     v⁺ = v + (u − ẑ_b b_az) dt
     p⁺ = p + v dt + ½ (u − ẑ_b b_az) dt²
 
-The model is linear in the state (``R̂`` is an input), so the transition matrix only changes its
-``b_az`` column each step. Process noise: white acceleration (accelerometer density plus a model
-term) on p/v, random walks on both biases.
+It runs at two rates, like PX4 EKF2's output predictor
+(``src/modules/ekf2/EKF/output_predictor/output_predictor.cpp``, ``calculateOutputStates``) in front of
+its down-sampled filter (``EKF2_PREDICT_US``):
+
+* output, every IMU sample (:meth:`PositionKf.propagate`, plain floats): ``p``, ``v`` stepped by the
+  model above from the filter state of the last filter update (with that state's ``b_az``);
+* filter, once per interval ``T`` (:meth:`PositionKf.flush`, filterpy ``predict``): the per-sample
+  steps composed over the interval, again linear in the state: ``F`` has ``T I`` in its p/v block and
+  ``(−P_z, −V_z)`` in its ``b_az`` column, ``V_z = Σ ẑ_b dt``, ``P_z = Σ ẑ_b (½dt² + dt (T − t_k))``;
+  ``B u = (Δp_u, Δv_u)`` the accumulated input. ``Δp_u``, ``Δv_u`` are taken from the output's own
+  increments, so the state filterpy predicts *is* the per-sample output (to rounding) and the output
+  does not jump at a filter update. ``V_z`` is accumulated exactly; ``P_z`` is taken as ``½ T V_z``
+  (exact for a constant body z; it only enters the covariance coupling of ``b_az``). Process noise
+  over ``T``: white acceleration ``q [T³/3, T²/2; T²/2, T]``, exactly the composition of the
+  per-sample terms, and the two bias random walks ``σ² T`` (their leak into p/v within one interval,
+  of order ``σ² T²``, is left out).
+
+Each filter update also records the interval's delta-velocity integrals in :attr:`PositionKf.history`
+(GPS alignment, tilt aiding). Every fusion and reset first brings the filter up to the latest sample.
 
 Measurements: GPS position ``p`` and velocity ``v`` (one update, each group gated separately) and
 baro altitude ``p_z + b_baro``. The baro offset lets GPS own the absolute height while the baro
@@ -25,13 +41,18 @@ import math
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
-from autopilot.estimation._kalman import FloatArray, UpdateResult, gated_update
+from autopilot.airframe import STANDARD_GRAVITY_M_S2
+from autopilot.estimation._history import DeltaVelocityHistory
+from autopilot.estimation._kalman import FloatArray, UpdateResult, gated_update, innovation_ratio, small_inv
 from autopilot.estimation.config import EstimatorConfig
-from autopilot.rotation import Vec3
+from autopilot.rotation import Quat, Vec3
 
 _N = 8
 _IB = 6  # index of b_az
 _IO = 7  # index of b_baro
+_G = STANDARD_GRAVITY_M_S2
+_ZERO3: Vec3 = (0.0, 0.0, 0.0)
+_Q_CACHE_SIZE = 32
 
 
 class PositionKf:
@@ -39,6 +60,10 @@ class PositionKf:
 
     Args:
         config: tuning; noise densities, limits and initial uncertainties are read from it.
+
+    Attributes:
+        history: the IMU's delta-velocity integrals at every filter update since the last
+            :meth:`initialise` (bias-corrected with the filter's ``b_az``).
     """
 
     __slots__ = (
@@ -49,22 +74,35 @@ class PositionKf:
         "_Q",
         "_R_baro",
         "_R_gps",
+        "_b_az",
         "_cfg",
-        "_dt_cached_s",
+        "_df",
         "_kf",
+        "_p",
+        "_p_f",
+        "_pending_s",
+        "_q_cache",
+        "_q_t_s",
+        "_t_us",
         "_u",
+        "_v",
+        "_v_f",
+        "_vz",
         "_z_baro",
         "_z_gps",
+        "history",
         "initialised",
     )
 
     def __init__(self, config: EstimatorConfig) -> None:
         self._cfg = config
         self._kf = KalmanFilter(dim_x=_N, dim_z=6)
+        self._kf.inv = small_inv
         self._F: FloatArray = np.eye(_N)
-        self._B: FloatArray = np.zeros((_N, 3))
+        self._B: FloatArray = np.zeros((_N, 6))
+        self._B[0:6, 0:6] = np.eye(6)
         self._Q: FloatArray = np.zeros((_N, _N))
-        self._u: FloatArray = np.zeros((3, 1))
+        self._u: FloatArray = np.zeros((6, 1))
         h_gps = np.zeros((6, _N))
         h_gps[0:6, 0:6] = np.eye(6)
         self._H_gps: dict[tuple[bool, bool], FloatArray] = {
@@ -79,14 +117,23 @@ class PositionKf:
         self._H_baro[0, _IO] = 1.0
         self._R_baro: FloatArray = np.zeros((1, 1))
         self._z_baro: FloatArray = np.zeros((1, 1))
-        self._dt_cached_s = -1.0
+        self._q_cache: dict[float, FloatArray] = {}
+        self._q_t_s = -1.0
+        self.history = DeltaVelocityHistory(round(config.gps_latency_max_s * 1e6))
+        self._t_us = 0
         self.initialised = False
+        self._load()
 
     # --- state ---------------------------------------------------------------------------------------
 
-    def _vec(self, start: int) -> Vec3:
-        v = self._kf.x[start : start + 3, 0].tolist()
-        return (v[0], v[1], v[2])
+    def _load(self) -> None:
+        """Output := filter state (after an update, a reset or a filter update); new interval."""
+        x: list[float] = self._kf.x[:, 0].tolist()
+        self._p = self._p_f = (x[0], x[1], x[2])
+        self._v = self._v_f = (x[3], x[4], x[5])
+        self._b_az = x[_IB]
+        self._pending_s = 0.0
+        self._vz = self._df = _ZERO3
 
     def _std(self, start: int) -> Vec3:
         d = np.sqrt(np.diag(self._kf.P)[start : start + 3]).tolist()
@@ -94,48 +141,55 @@ class PositionKf:
 
     @property
     def pos_enu_m(self) -> Vec3:
-        """Position estimate [m, ENU]."""
-        return self._vec(0)
+        """Position estimate at the latest IMU sample [m, ENU]."""
+        return self._p
 
     @property
     def vel_enu_m_s(self) -> Vec3:
-        """Velocity estimate [m/s, ENU]."""
-        return self._vec(3)
+        """Velocity estimate at the latest IMU sample [m/s, ENU]."""
+        return self._v
 
     @property
     def accel_bias_z_m_s2(self) -> float:
         """Accelerometer bias along body z [m/s²]."""
-        return float(self._kf.x[_IB, 0])
+        return self._b_az
 
     @property
     def baro_offset_m(self) -> float:
         """Baro altitude minus true altitude [m]."""
         return float(self._kf.x[_IO, 0])
 
+    @property
+    def pending_s(self) -> float:
+        """IMU time propagated since the last filter update [s]."""
+        return self._pending_s
+
     def pos_std_enu_m(self) -> Vec3:
-        """√diag of the position covariance [m, ENU]."""
+        """√diag of the position covariance [m, ENU], as of the last filter update or fusion."""
         return self._std(0)
 
     def vel_std_enu_m_s(self) -> Vec3:
-        """√diag of the velocity covariance [m/s, ENU]."""
+        """√diag of the velocity covariance [m/s, ENU], as of the last filter update or fusion."""
         return self._std(3)
 
     def reset(self) -> None:
         """Forget everything (uninitialised)."""
         self._kf.x = np.zeros((_N, 1))
         self._kf.P = np.eye(_N)
-        self._dt_cached_s = -1.0
         self.initialised = False
+        self._load()
 
     def initialise(
         self,
+        t_us: int,
         pos_enu_m: Vec3,
         vel_enu_m_s: Vec3,
         baro_offset_m: float,
         pos_std_h_m: float,
         pos_std_v_m: float,
     ) -> None:
-        """Align to a GPS fix: position and velocity from it, biases as given with configured σ."""
+        """Align to a GPS fix at filter time ``t_us`` [µs]: position and velocity from it, biases as
+        given with configured σ; the delta-velocity history restarts there."""
         c = self._cfg
         self._kf.x = np.array([[*pos_enu_m, *vel_enu_m_s, 0.0, baro_offset_m]]).T
         self._kf.P = np.diag(
@@ -151,11 +205,15 @@ class PositionKf:
             ]
         )
         self.initialised = True
+        self._t_us = t_us
+        self.history.clear(t_us)
+        self._load()
 
     def reset_to_gps(
         self, pos_enu_m: Vec3, vel_enu_m_s: Vec3, pos_std_h_m: float, pos_std_v_m: float, vel_std_m_s: float
     ) -> None:
         """Jump position and velocity to a GPS fix (a lasting change); their correlations are dropped."""
+        self.flush()
         kf = self._kf
         P = kf.P.copy()
         P[0:6, :] = 0.0
@@ -168,43 +226,97 @@ class PositionKf:
         x[0:3, 0] = pos_enu_m
         x[3:6, 0] = vel_enu_m_s
         kf.x = x
+        self._load()
 
     def set_baro_offset(self, baro_offset_m: float) -> None:
         """Set the baro offset state (first baro sample after a GPS alignment without one)."""
+        self.flush()
         x = self._kf.x.copy()
         x[_IO, 0] = baro_offset_m
         self._kf.x = x
+        self._load()
 
     # --- propagation ------------------------------------------------------------------------------------
 
-    def _set_dt(self, dt_s: float) -> None:
-        c = self._cfg
-        F, B, Q = self._F, self._B, self._Q
-        half_dt2 = 0.5 * dt_s * dt_s
-        for i in range(3):
-            F[i, 3 + i] = dt_s
-            B[i, i] = half_dt2
-            B[3 + i, i] = dt_s
-        qa = c.accel_noise_density_m_s2_sqrt_hz**2 + c.vel_process_noise_m_s2_sqrt_hz**2
-        for i in range(3):
-            Q[i, i] = qa * dt_s**3 / 3.0
-            Q[i, 3 + i] = Q[3 + i, i] = qa * dt_s**2 / 2.0
-            Q[3 + i, 3 + i] = qa * dt_s
-        Q[_IB, _IB] = c.accel_bias_rw_m_s3_sqrt_hz**2 * dt_s
-        Q[_IO, _IO] = c.baro_offset_rw_m_s_sqrt_hz**2 * dt_s
-        self._dt_cached_s = dt_s
+    def propagate(self, t_us: int, accel_flu_m_s2: Vec3, q_enu_flu: Quat, dt_s: float) -> None:
+        """Step the output over one IMU sample: specific force [m/s², FLU] rotated to ENU with the
+        attitude ``q_enu_flu`` (body FLU → world ENU), minus gravity and the body-z bias, over
+        ``dt_s`` [s] ending at ``t_us`` [µs]. Plain floats; filterpy waits for :meth:`flush`."""
+        qw, qx, qy, qz = q_enu_flu
+        ax, ay, az = accel_flu_m_s2
+        # u = R̂ f − g ẑ with the rotation written out; ẑ_b = R̂ ẑ (third column of R̂)
+        tx = 2.0 * (qy * az - qz * ay)
+        ty = 2.0 * (qz * ax - qx * az)
+        tz = 2.0 * (qx * ay - qy * ax)
+        zx, zy, zz = 2.0 * (qx * qz + qw * qy), 2.0 * (qy * qz - qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy)
+        b = self._b_az
+        ex = ax + qw * tx + (qy * tz - qz * ty) - zx * b
+        ey = ay + qw * ty + (qz * tx - qx * tz) - zy * b
+        ez = az + qw * tz + (qx * ty - qy * tx) - _G - zz * b
+        h = 0.5 * dt_s * dt_s
+        px, py, pz = self._p
+        vx, vy, vz = self._v
+        self._p = (px + vx * dt_s + h * ex, py + vy * dt_s + h * ey, pz + vz * dt_s + h * ez)
+        self._v = (vx + ex * dt_s, vy + ey * dt_s, vz + ez * dt_s)
+        sx, sy, sz = self._vz
+        self._vz = (sx + zx * dt_s, sy + zy * dt_s, sz + zz * dt_s)
+        fx, fy, fz = self._df
+        self._df = (fx + ax * dt_s, fy + ay * dt_s, fz + az * dt_s)
+        self._pending_s += dt_s
+        self._t_us = t_us
 
-    def predict(self, acc_enu_m_s2: Vec3, body_z_enu: Vec3, dt_s: float) -> None:
-        """Propagate over ``dt_s`` [s] with ``u = R̂ f − g ẑ`` [m/s², ENU] and ``ẑ_b = R̂ ẑ`` [ENU]."""
-        if dt_s != self._dt_cached_s:
-            self._set_dt(dt_s)
+    def _set_interval(self, t_s: float) -> None:
+        """``F``'s p/v block and ``Q`` for an interval of ``t_s`` [s]; the few interval lengths that
+        occur (whole IMU periods up to the filter interval) keep their ``Q`` in a cache."""
+        F = self._F
+        F[0, 3] = F[1, 4] = F[2, 5] = t_s
+        Q = self._q_cache.get(t_s)
+        if Q is None:
+            c = self._cfg
+            Q = np.zeros((_N, _N))
+            qa = c.accel_noise_density_m_s2_sqrt_hz**2 + c.vel_process_noise_m_s2_sqrt_hz**2
+            for i in range(3):
+                Q[i, i] = qa * t_s**3 / 3.0
+                Q[i, 3 + i] = Q[3 + i, i] = qa * t_s**2 / 2.0
+                Q[3 + i, 3 + i] = qa * t_s
+            Q[_IB, _IB] = c.accel_bias_rw_m_s3_sqrt_hz**2 * t_s
+            Q[_IO, _IO] = c.baro_offset_rw_m_s_sqrt_hz**2 * t_s
+            if len(self._q_cache) >= _Q_CACHE_SIZE:
+                self._q_cache.clear()
+            self._q_cache[t_s] = Q
+        self._Q = Q
+        self._q_t_s = t_s
+
+    def flush(self) -> None:
+        """Filter update: filterpy ``predict`` over everything propagated since the last one (see
+        the module docstring), and a history entry at the latest sample; no-op if nothing was."""
+        t_s = self._pending_s
+        if t_s == 0.0:
+            return
+        if t_s != self._q_t_s:
+            self._set_interval(t_s)
+        b = self._b_az
+        px, py, pz = self._p
+        vx, vy, vz = self._v
+        pfx, pfy, pfz = self._p_f
+        vfx, vfy, vfz = self._v_f
+        sx, sy, sz = self._vz
+        half_t = 0.5 * t_s
         F, u = self._F, self._u
-        half_dt2 = 0.5 * dt_s * dt_s
-        zx, zy, zz = body_z_enu
-        F[0, _IB], F[1, _IB], F[2, _IB] = -half_dt2 * zx, -half_dt2 * zy, -half_dt2 * zz
-        F[3, _IB], F[4, _IB], F[5, _IB] = -dt_s * zx, -dt_s * zy, -dt_s * zz
-        u[0, 0], u[1, 0], u[2, 0] = acc_enu_m_s2
+        F[0, _IB], F[1, _IB], F[2, _IB] = -half_t * sx, -half_t * sy, -half_t * sz
+        F[3, _IB], F[4, _IB], F[5, _IB] = -sx, -sy, -sz
+        dvx, dvy, dvz = vx - vfx, vy - vfy, vz - vfz  # Σ (u − ẑ_b b_az) dt
+        # B u = (Δp_u, Δv_u) such that F x_f + B u is the output (p, v)
+        u[0, 0] = px - pfx - vfx * t_s + half_t * sx * b
+        u[1, 0] = py - pfy - vfy * t_s + half_t * sy * b
+        u[2, 0] = pz - pfz - vfz * t_s + half_t * sz * b
+        u[3, 0] = dvx + sx * b
+        u[4, 0] = dvy + sy * b
+        u[5, 0] = dvz + sz * b
         self._kf.predict(u=u, B=self._B, F=F, Q=self._Q)
+        fx, fy, fz = self._df
+        self.history.add(self._t_us, (dvx, dvy, dvz), (fx, fy, fz - b * t_s))
+        self._load()
 
     # --- measurement updates ------------------------------------------------------------------------------
 
@@ -226,9 +338,14 @@ class PositionKf:
     ) -> tuple[UpdateResult, UpdateResult]:
         """Fuse a GPS fix: position and velocity gated as two groups, fused in one update.
 
+        The full 6-axis update is made first and its innovation covariance (filterpy's ``S``)
+        gates both groups; should a group fail, the update is rolled back and the other group alone
+        is fused.
+
         Returns:
             ``(position result, velocity result)``; a group that fails its gate is left out.
         """
+        self.flush()
         kf = self._kf
         z, R = self._z_gps, self._R_gps
         z[0:3, 0] = pos_enu_m
@@ -236,20 +353,22 @@ class PositionKf:
         R[0, 0] = R[1, 1] = pos_std_h_m * pos_std_h_m
         R[2, 2] = pos_std_v_m * pos_std_v_m
         R[3, 3] = R[4, 4] = R[5, 5] = vel_std_m_s * vel_std_m_s
-        x, P = kf.x, kf.P
-        y = (z - x[0:6]).ravel().tolist()
-        s_diag = (np.diag(P)[0:6] + np.diag(R)).tolist()
-        ratios = [abs(yi) / math.sqrt(si) for yi, si in zip(y, s_diag, strict=True)]
-        pos_ratio, vel_ratio = max(ratios[0:3]), max(ratios[3:6])
+        x0, P0 = kf.x, kf.P
+        kf.update(z, R=R, H=self._H_gps[True, True])
+        y = kf.y[:, 0].tolist()
+        s_diag = kf.S.diagonal().tolist()
+        pos_ratio = innovation_ratio(y[0:3], s_diag[0:3])
+        vel_ratio = innovation_ratio(y[3:6], s_diag[3:6])
         pos_ok, vel_ok = pos_ratio <= gate_sigma, vel_ratio <= gate_sigma
-        if pos_ok and vel_ok:
-            kf.update(z, R=R, H=self._H_gps[True, True])
-        elif pos_ok:
-            kf.update(z[0:3], R=R[0:3, 0:3], H=self._H_gps[True, False])
-        elif vel_ok:
-            kf.update(z[3:6], R=R[3:6, 3:6], H=self._H_gps[False, True])
+        if not (pos_ok and vel_ok):
+            kf.x, kf.P = x0, P0
+            if pos_ok:
+                kf.update(z[0:3], R=R[0:3, 0:3], H=self._H_gps[True, False])
+            elif vel_ok:
+                kf.update(z[3:6], R=R[3:6, 3:6], H=self._H_gps[False, True])
         if pos_ok or vel_ok:
             self._clip_bias()
+        self._load()
         return (
             UpdateResult(pos_ok, (y[0], y[1], y[2]), pos_ratio),
             UpdateResult(vel_ok, (y[3], y[4], y[5]), vel_ratio),
@@ -257,9 +376,11 @@ class PositionKf:
 
     def fuse_baro(self, baro_alt_m: float, sigma_m: float, gate_sigma: float) -> UpdateResult:
         """Fuse a baro altitude relative to the origin [m] with 1σ ``sigma_m``."""
+        self.flush()
         self._z_baro[0, 0] = baro_alt_m
         self._R_baro[0, 0] = sigma_m * sigma_m
         result = gated_update(self._kf, self._z_baro, self._H_baro, self._R_baro, gate_sigma)
         if result.accepted:
             self._clip_bias()
+            self._load()
         return result
