@@ -37,14 +37,18 @@ from autopilot.control.cascade import Cascade, InvalidSetpointError
 from autopilot.estimation import Estimator
 from autopilot.geodesy import LocalFrame
 from autopilot.health import LoopHealth
-from autopilot.mavlink.codec import MavlinkCodec, peek_msgid
+from autopilot.mavlink.codec import MavlinkCodec
 from autopilot.mavlink.ground import GroundInterface, wall_us
 from autopilot.mavlink.hil import (
+    HIL_GPS,
+    HIL_SENSOR,
+    HIL_STATE_QUATERNION,
     HilDecodeError,
-    decode_hil_gps,
-    decode_hil_sensor,
-    decode_hil_state_quaternion,
-    encode_hil_actuator_controls,
+    Values,
+    hil_gps_sample,
+    hil_sensor_samples,
+    hil_state_quaternion_truth,
+    pack_hil_actuator_controls,
 )
 from autopilot.mavlink.link import LinkConfig
 from autopilot.mavlink.mission_service import MissionService
@@ -74,7 +78,10 @@ _IDLE_NORM = 0.15  # rotor speed of an armed vehicle waiting on the ground (Ï‰/Ï
 _BATTERY_FULL_V = 16.8
 _BATTERY_EMPTY_V = 13.2
 _BATTERY_ENDURANCE_S = 20.0 * 60.0
-_HIL_STATE_QUATERNION_ID = mavlink2.MAVLINK_MSG_ID_HIL_STATE_QUATERNION
+_HIL_STATE_QUATERNION_ID = HIL_STATE_QUATERNION.msgid
+_HIL_SENSOR_ID = HIL_SENSOR.msgid
+_HIL_GPS_ID = HIL_GPS.msgid
+_SENSOR_ID_INDEX = HIL_SENSOR.index("id")
 _DT_CLAMP = (0.2, 5.0)  # position-loop dt is clamped to this multiple range of its nominal period (PX4 style)
 
 
@@ -166,6 +173,8 @@ class FlightController:
         self._att_sp: AttitudeSetpoint | None = None
         self._last_pos_us: int | None = None
         self._rows: list[tuple[float, ...]] = []
+        self._row_truth: list[bytes | GroundTruth | None] = []
+        self._truth_frame: bytes | None = None  # the latest HIL_STATE_QUATERNION frame received
         self.local_port: int | None = None
         self.exit_reason = ""
         self.navigator = Navigator(p)
@@ -181,6 +190,7 @@ class FlightController:
         self.ground: GroundInterface | None = None
         self.executor: MissionExecutor | None = None
         self._mission_report: tuple[int, int] | None = None
+        self._cpu_t0: tuple[float, float] | None = None
         if config.links:
             sysid = 1 + config.instance
             self.params_service = ParamService(
@@ -218,33 +228,55 @@ class FlightController:
         if self._sim_lost:
             self._sim_lost = False
             log.warning("simulator is back")
-        if peek_msgid(data) == _HIL_STATE_QUATERNION_ID:
-            # ground truth: decoded only when something reads it (ground-truth mode, flight log)
-            self.counters.truth_messages += 1
-            self._truth_raw = data
+        codec = self.codec
+        frames = codec.frames(data)
+        if frames is None:  # not a clean run of MAVLink 2 frames: the general parser sorts it out
+            for msg in codec.decode_datagram(data):
+                self._on_sim_values(msg.get_msgId(), msg, None)
             return
-        for msg in self.codec.decode_datagram(data):
-            kind = msg.get_type()
-            try:
-                if kind == "HIL_SENSOR":
-                    self._on_sensor(msg)
-                elif kind == "HIL_GPS":
-                    self.counters.gps_messages += 1
-                    gps = decode_hil_gps(msg)
-                    self._gps = gps
-                    self.estimator.on_gps(gps)
-                elif kind == "HIL_STATE_QUATERNION":
-                    self.counters.truth_messages += 1
-                    self._truth = decode_hil_state_quaternion(msg)
-            except HilDecodeError as exc:
-                self.counters.rejected_messages += 1
-                log.debug("rejected %s: %s", kind, exc)
+        # The plant sends [HIL_GPS] + HIL_STATE_QUATERNION + HIL_SENSOR as one datagram per step; the
+        # three HIL types take the fast frame path, anything else pymavlink's decoder.
+        for msgid, frame in frames:
+            if msgid == _HIL_STATE_QUATERNION_ID:
+                # ground truth: decoded only when something reads it (ground-truth mode, flight log)
+                self.counters.truth_messages += 1
+                self._truth_raw = frame
+                self._truth_frame = frame
+            elif msgid in (_HIL_SENSOR_ID, _HIL_GPS_ID):
+                values = codec.unpack(HIL_SENSOR if msgid == _HIL_SENSOR_ID else HIL_GPS, frame)
+                if values is None:
+                    msg = codec.decode_frame(frame)  # a signed frame, or counted as bad
+                    if msg is not None:
+                        self._on_sim_values(msgid, msg, None)
+                    continue
+                self._on_sim_values(msgid, None, values)
+            else:
+                msg = codec.decode_frame(frame)
+                if msg is not None:
+                    self._on_sim_values(msgid, msg, None)
 
-    def _on_sensor(self, msg: object) -> None:
-        if getattr(msg, "id", 0) != 0:
+    def _on_sim_values(self, msgid: int, msg: object | None, values: Values | None) -> None:
+        """One simulator message, as fast-path wire values or as a pymavlink message object."""
+        try:
+            if msgid == _HIL_SENSOR_ID:
+                self._on_sensor(values if values is not None else HIL_SENSOR.values_of(msg))
+            elif msgid == _HIL_GPS_ID:
+                self.counters.gps_messages += 1
+                gps = hil_gps_sample(values if values is not None else HIL_GPS.values_of(msg))
+                self._gps = gps
+                self.estimator.on_gps(gps)
+            elif msgid == _HIL_STATE_QUATERNION_ID and msg is not None:
+                self.counters.truth_messages += 1
+                self._truth = hil_state_quaternion_truth(HIL_STATE_QUATERNION.values_of(msg))
+        except HilDecodeError as exc:
+            self.counters.rejected_messages += 1
+            log.debug("rejected message %d: %s", msgid, exc)
+
+    def _on_sensor(self, values: Values) -> None:
+        if values[_SENSOR_ID_INDEX] != 0:
             return  # only sensor instance 0 drives the clock (PX4 lockstep master)
-        imu, mag, baro = decode_hil_sensor(msg)
-        t_us = int(msg.time_usec)  # type: ignore[attr-defined]
+        imu, mag, baro = hil_sensor_samples(values)
+        t_us = int(values[0])
         self.counters.sensor_messages += 1
         if self._t0_us is not None and t_us < self._sensor_time_us:
             # the simulator restarted: new timeline, new estimate, fresh integrators
@@ -283,7 +315,10 @@ class FlightController:
 
     def _send_actuators(self, rotor_norm: tuple[float, float, float, float], armed: bool) -> None:
         out = ActuatorOutputs(self._sensor_time_us, rotor_norm, armed, self.config.lockstep)
-        self._send(encode_hil_actuator_controls(self.codec, self.vehicle.frame, out))
+        if self._transport is not None:
+            self._transport.sendto(
+                pack_hil_actuator_controls(self.codec, self.vehicle.frame, out), self._sim_addr
+            )
         self.counters.actuator_messages += 1
 
     # --- state ---------------------------------------------------------------------------------
@@ -292,9 +327,13 @@ class FlightController:
         raw = self._truth_raw
         if raw is not None:
             self._truth_raw = None
-            for msg in self.codec.decode_datagram(raw):
+            values = self.codec.unpack(HIL_STATE_QUATERNION, raw)
+            if values is None:
+                msg = self.codec.decode_frame(raw)  # signed, or counted as bad
+                values = None if msg is None else HIL_STATE_QUATERNION.values_of(msg)
+            if values is not None:
                 try:
-                    self._truth = decode_hil_state_quaternion(msg)
+                    self._truth = hil_state_quaternion_truth(values)
                 except HilDecodeError as exc:
                     self.counters.rejected_messages += 1
                     log.debug("rejected HIL_STATE_QUATERNION: %s", exc)
@@ -487,16 +526,43 @@ class FlightController:
         )
 
     def _log_row(self, now_us: int, state: VehicleState, sp_pos: tuple[float, float, float]) -> None:
-        truth = self._latest_truth()
-        tr = (
-            (truth.lat_deg, truth.lon_deg, truth.alt_amsl_m, *truth.q_enu_flu)
-            if truth is not None
-            else (math.nan,) * 7
-        )
-        self._rows.append((now_us, *state.pos_enu_m, *state.vel_enu_m_s, *state.q_enu_flu, *tr, *sp_pos))
+        # the truth is logged as the frame it came in (decoded when the log is written, off the loop)
+        truth: bytes | GroundTruth | None = self._truth_frame if self._truth_raw is not None else self._truth
+        self._rows.append((now_us, *state.pos_enu_m, *state.vel_enu_m_s, *state.q_enu_flu, *sp_pos))
+        self._row_truth.append(truth)
+
+    def _logged_truth(self) -> list[tuple[float, ...]]:
+        """(lat, lon, alt, qw, qx, qy, qz) of each logged row's truth (NaN where there was none)."""
+        codec = MavlinkCodec(255, 0)
+        none = (math.nan,) * 7
+        cache: dict[int, tuple[float, ...]] = {}
+        out: list[tuple[float, ...]] = []
+        for item in self._row_truth:
+            if item is None:
+                out.append(none)
+                continue
+            key = id(item)
+            if key not in cache:
+                truth: GroundTruth | None
+                if isinstance(item, GroundTruth):
+                    truth = item
+                else:
+                    values = codec.unpack(HIL_STATE_QUATERNION, item)
+                    try:
+                        truth = None if values is None else hil_state_quaternion_truth(values)
+                    except HilDecodeError:
+                        truth = None
+                cache[key] = (
+                    none
+                    if truth is None
+                    else (truth.lat_deg, truth.lon_deg, truth.alt_amsl_m, *truth.q_enu_flu)
+                )
+            out.append(cache[key])
+        return out
 
     async def _control_task(self) -> None:
         await self._first_sensor.wait()
+        self._cpu_t0 = (time.process_time(), time.monotonic())
         next_us = self.clock.now_us()
         k = 0
         end_us = None if self.config.duration_s is None else round(self.config.duration_s * 1e6)
@@ -624,6 +690,9 @@ class FlightController:
             "codec": asdict(self.codec.stats),
             "estimator_origin": self.estimator.origin_lla,
             "ground_truth_mode": self.config.ground_truth,
+            # process CPU and wall seconds from the first simulator sample to the end of the run
+            "run_cpu_s": time.process_time() - self._cpu_t0[0] if self._cpu_t0 else 0.0,
+            "run_wall_s": time.monotonic() - self._cpu_t0[1] if self._cpu_t0 else 0.0,
         }
 
     def _write_outputs(self) -> None:
@@ -646,7 +715,10 @@ class FlightController:
             return
         log_dir.mkdir(parents=True, exist_ok=True)
         (log_dir / "summary.json").write_text(json.dumps(self.summary(), indent=2) + "\n", encoding="utf-8")
-        rows = np.array(self._rows, dtype=float).reshape(-1, 21)
+        logged = np.array(self._rows, dtype=float).reshape(-1, 14)
+        truth_cols = np.array(self._logged_truth(), dtype=float).reshape(-1, 7)
+        # the historical 21-column layout: state (11), truth lat/lon/alt/q (7), setpoint (3)
+        rows = np.hstack([logged[:, :11], truth_cols, logged[:, 11:]])
         origin = self.estimator.origin_lla if not self.config.ground_truth else self._truth_origin
         truth_enu = np.full((len(rows), 3), math.nan)
         if origin is not None and len(rows):

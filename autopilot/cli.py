@@ -12,6 +12,7 @@ import sys
 import tomllib
 from pathlib import Path
 
+from autopilot import runtime
 from autopilot.airframe import Frame, Vehicle, VehicleFileError, load_builtin_vehicle, load_vehicle
 from autopilot.app import AppConfig, FlightController
 from autopilot.commander import ScriptError, parse_script
@@ -138,6 +139,13 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         help="parameters persist here across restarts (loaded at start, saved on every change)",
     )
+    ap.add_argument("--cpu", type=int, help="pin the process to this CPU (see autopilot.runtime)")
+    ap.add_argument(
+        "--event-loop",
+        choices=runtime.EVENT_LOOPS,
+        default=runtime.DEFAULT_EVENT_LOOP,
+        help=f"(default {runtime.DEFAULT_EVENT_LOOP})",
+    )
     ap.add_argument("-v", "--verbose", action="store_true")
     return ap
 
@@ -208,7 +216,13 @@ def main(argv: list[str] | None = None) -> int:
     except CliError as exc:
         print(f"autopilot: error: {exc}", file=sys.stderr)
         return 2
-    asyncio.run(_main_async(config))
+    try:
+        if args.cpu is not None:
+            runtime.pin_to_cpu(args.cpu)
+    except ValueError as exc:
+        print(f"autopilot: error: --cpu: {exc}", file=sys.stderr)
+        return 2
+    runtime.run(_main_async(config), args.event_loop)
     return 0
 
 

@@ -1,11 +1,12 @@
 """Local ENU ↔ WGS-84 geodetic around an origin, on top of pymap3d.
 
-``pymap3d.geodetic2enu`` is exact and takes ~20 µs; its inverse ``enu2geodetic`` goes through
-``ecef2geodetic`` and takes ~270 µs, too slow for a 250 Hz ground-truth stream. :class:`LocalFrame`
-inverts ``geodetic2enu`` by Newton iteration instead: the Jacobian of the map at the origin (measured
-with pymap3d itself by finite differences, no hand-written ellipsoid formulas) gives a first guess
-whose error is of order d²/R (~2 mm at 100 m), and each correction through pymap3d's exact forward
-map shrinks the error by another factor ~d/R. Iteration stops below ``tolerance_m``.
+``pymap3d.geodetic2enu`` is exact and is used as it is (~20 µs). Its inverse ``enu2geodetic`` goes
+through ``ecef2geodetic`` and takes ~270 µs, too slow for a 250 Hz ground-truth stream, so
+:meth:`LocalFrame.enu_to_geodetic` does the same two steps in scalar arithmetic (~3 µs): ENU → ECEF by
+the tangent-frame rotation about the origin's ECEF position (from ``pymap3d.geodetic2ecef``), then
+ECEF → geodetic by the classic fixed-point iteration on latitude with the ellipsoid of
+``pymap3d.Ellipsoid("wgs84")``, which converges to far below a millimetre in a few steps near the
+surface. The tests hold it to pymap3d's own ``enu2geodetic`` (1e-9 deg, 0.1 mm).
 """
 
 from __future__ import annotations
@@ -16,6 +17,12 @@ import pymap3d
 
 from autopilot.rotation import Vec3
 
+_WGS84 = pymap3d.Ellipsoid.from_name("wgs84")
+_A_M = float(_WGS84.semimajor_axis)
+_E2 = float(_WGS84.eccentricity) ** 2
+_LAT_TOL_RAD = 1e-13  # 0.6 µm on the ground
+_MAX_ITERATIONS = 10
+
 
 class LocalFrame:
     """The ENU tangent frame at a geodetic origin.
@@ -24,21 +31,18 @@ class LocalFrame:
         lat_deg: origin latitude [deg, WGS-84].
         lon_deg: origin longitude [deg].
         alt_m: origin altitude [m] (treated as ellipsoidal by pymap3d; AMSL here, see sensors).
-        tolerance_m: residual at which :meth:`enu_to_geodetic` stops iterating [m]; the default 0.1 mm is
-            ten times finer than the altitude resolution of HIL messages (1 mm) and 100 times finer than
-            their latitude resolution (1e-7 deg ≈ 11 mm).
     """
 
-    __slots__ = ("_de_dlon", "_dn_dlat", "alt_m", "lat_deg", "lon_deg", "tolerance_m")
+    __slots__ = ("_cl", "_cp", "_ecef0", "_sl", "_sp", "alt_m", "lat_deg", "lon_deg")
 
-    def __init__(self, lat_deg: float, lon_deg: float, alt_m: float, *, tolerance_m: float = 1e-4) -> None:
+    def __init__(self, lat_deg: float, lon_deg: float, alt_m: float) -> None:
         if not (-90.0 < lat_deg < 90.0 and -180.0 <= lon_deg <= 180.0 and math.isfinite(alt_m)):
             raise ValueError(f"bad origin {lat_deg}, {lon_deg}, {alt_m}")
         self.lat_deg, self.lon_deg, self.alt_m = lat_deg, lon_deg, alt_m
-        self.tolerance_m = tolerance_m
-        step = 1e-6
-        self._dn_dlat = self.geodetic_to_enu(lat_deg + step, lon_deg, alt_m)[1] / step
-        self._de_dlon = self.geodetic_to_enu(lat_deg, lon_deg + step, alt_m)[0] / step
+        x0, y0, z0 = pymap3d.geodetic2ecef(lat_deg, lon_deg, alt_m)
+        self._ecef0 = (float(x0), float(y0), float(z0))
+        phi, lam = math.radians(lat_deg), math.radians(lon_deg)
+        self._sp, self._cp, self._sl, self._cl = math.sin(phi), math.cos(phi), math.sin(lam), math.cos(lam)
 
     def geodetic_to_enu(self, lat_deg: float, lon_deg: float, alt_m: float) -> Vec3:
         """ENU coordinates [m] of a geodetic point (pymap3d, exact)."""
@@ -46,16 +50,27 @@ class LocalFrame:
         return (float(e), float(n), float(u))
 
     def enu_to_geodetic(self, e_m: float, n_m: float, u_m: float) -> Vec3:
-        """Geodetic (lat [deg], lon [deg], alt [m]) of an ENU point, by Newton iteration on pymap3d."""
-        lat = self.lat_deg + n_m / self._dn_dlat
-        lon = self.lon_deg + e_m / self._de_dlon
-        alt = self.alt_m + u_m
-        for _ in range(6):
-            e, n, u = self.geodetic_to_enu(lat, lon, alt)
-            re, rn, ru = e_m - e, n_m - n, u_m - u
-            lat += rn / self._dn_dlat
-            lon += re / self._de_dlon
-            alt += ru
-            if abs(re) + abs(rn) + abs(ru) < self.tolerance_m:
+        """Geodetic (lat [deg], lon [deg], alt [m]) of an ENU point [m]."""
+        sp, cp, sl, cl = self._sp, self._cp, self._sl, self._cl
+        # ENU → ECEF: the columns of the tangent-frame rotation are east, north and up in ECEF
+        t = cp * u_m - sp * n_m
+        x = self._ecef0[0] - sl * e_m + cl * t
+        y = self._ecef0[1] + cl * e_m + sl * t
+        z = self._ecef0[2] + cp * n_m + sp * u_m
+        # ECEF → geodetic: fixed point of  tan φ = z / (p (1 − e² N/(N + h)))
+        p = math.hypot(x, y)
+        lat = math.atan2(z, p * (1.0 - _E2))
+        h = 0.0
+        for _ in range(_MAX_ITERATIONS):
+            s = math.sin(lat)
+            big_n = _A_M / math.sqrt(1.0 - _E2 * s * s)
+            h = p / math.cos(lat) - big_n
+            new = math.atan2(z, p * (1.0 - _E2 * big_n / (big_n + h)))
+            done = abs(new - lat) < _LAT_TOL_RAD
+            lat = new
+            if done:
                 break
-        return (lat, lon, alt)
+        s = math.sin(lat)
+        big_n = _A_M / math.sqrt(1.0 - _E2 * s * s)
+        h = p / math.cos(lat) - big_n
+        return (math.degrees(lat), math.degrees(math.atan2(y, x)), h)

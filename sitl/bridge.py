@@ -3,8 +3,10 @@
 The plant binds ``127.0.0.1:4560+N`` and serves whoever sends it a HEARTBEAT or HIL_ACTUATOR_CONTROLS.
 Each step of ``step_us`` simulated µs:
 
-1. send HIL_GPS when one is due, then HIL_SENSOR (id 0, simulated ``time_usec``), then
-   HIL_STATE_QUATERNION (ground truth);
+1. send one datagram holding HIL_GPS when one is due, HIL_STATE_QUATERNION (ground truth) and
+   HIL_SENSOR (id 0, simulated ``time_usec``), in that order: one send and one wake-up per step instead
+   of two or three (PX4's simulator link parses every MAVLink frame of what it reads, and so does the
+   autopilot), and the controller has the truth of time t when the sensor of time t starts its tick;
 2. in lockstep (the controller's actuator messages carry the lockstep flag), wait for the controller's
    HIL_ACTUATOR_CONTROLS answering this step (``time_usec`` ≥ the step's time), at most
    ``actuator_timeout_s`` of wall time;
@@ -36,10 +38,12 @@ from autopilot.airframe import Vehicle
 from autopilot.clock import WallClock
 from autopilot.mavlink.codec import MavlinkCodec, MAVLinkMessage
 from autopilot.mavlink.hil import (
-    decode_hil_actuator_controls,
-    encode_hil_gps,
-    encode_hil_sensor,
-    encode_hil_state_quaternion,
+    HIL_ACTUATOR_CONTROLS,
+    Values,
+    hil_actuator_outputs,
+    pack_hil_gps,
+    pack_hil_sensor,
+    pack_hil_state_quaternion,
 )
 from autopilot.messages import ActuatorOutputs, GroundTruth
 from sitl.dynamics import Plant, PlantState
@@ -49,6 +53,7 @@ log = logging.getLogger("sitl.plant")
 
 PLANT_SYSTEM_ID = 1
 PLANT_COMPONENT_ID = 200  # what Gazebo-classic uses for the simulator
+_ACTUATORS_ID = HIL_ACTUATOR_CONTROLS.msgid
 
 
 @dataclass(frozen=True, slots=True)
@@ -133,15 +138,31 @@ class PlantServer:
         self._truth_rows: list[str] = []
         self._stopping = False
         self.bound_port: int | None = None
+        self._run_cpu_wall_s = (0.0, 0.0)  # process CPU and wall time of the stepping loop [s]
 
     # --- receive ---------------------------------------------------------------------------------
 
     def on_datagram(self, data: bytes, addr: tuple[str, int]) -> None:
         """Decode one datagram; remember the sender as the controller; note actuator answers."""
-        for msg in self.codec.decode_datagram(data):
+        codec = self.codec
+        frames = codec.frames(data)
+        if frames is None:
+            msgs = codec.decode_datagram(data)
+        else:
+            msgs = []
+            for msgid, frame in frames:
+                if msgid == _ACTUATORS_ID:  # the 250 Hz message: fast frame path
+                    values = codec.unpack(HIL_ACTUATOR_CONTROLS, frame)
+                    if values is not None:
+                        self._on_actuators(values, addr)
+                        continue
+                msg = codec.decode_frame(frame)
+                if msg is not None:
+                    msgs.append(msg)
+        for msg in msgs:
             kind = msg.get_type()
             if kind == "HIL_ACTUATOR_CONTROLS":
-                self._on_actuators(msg, addr)
+                self._on_actuators(HIL_ACTUATOR_CONTROLS.values_of(msg), addr)
             elif kind == "HEARTBEAT":
                 self._set_peer(addr)
             elif kind == "COMMAND_LONG" and msg.command == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL:
@@ -164,18 +185,19 @@ class PlantServer:
             self._link.peer = addr
         self._peer_known.set()
 
-    def _on_actuators(self, msg: MAVLinkMessage, addr: tuple[str, int]) -> None:
+    def _on_actuators(self, values: Values, addr: tuple[str, int]) -> None:
         self._set_peer(addr)
-        out = decode_hil_actuator_controls(self.config.vehicle.frame, msg)
+        out = hil_actuator_outputs(self.config.vehicle.frame, values)
         link = self._link
-        silent = link.last_actuator is None or (
-            time.monotonic() - link.last_actuator_wall_s > self.config.actuator_timeout_s
+        now = time.monotonic()
+        silent = (
+            link.last_actuator is None or now - link.last_actuator_wall_s > self.config.actuator_timeout_s
         )
         if silent and self.counters.actuator_messages:
             log.warning("controller is back (actuator message at t=%.3f s)", out.timestamp_us / 1e6)
         self.counters.actuator_messages += 1
         link.last_actuator = out
-        link.last_actuator_wall_s = time.monotonic()
+        link.last_actuator_wall_s = now
         if out.timestamp_us >= link.waiting_for_us:
             if link.answered is not None and not link.answered.done():
                 link.answered.set_result(None)
@@ -205,14 +227,19 @@ class PlantServer:
             accel_flu_m_s2=state.specific_force_flu_m_s2,
         )
 
-    def _publish_sensors(self, state: PlantState) -> None:
+    def _publish(self, state: PlantState) -> None:
+        """One datagram: [HIL_GPS] + HIL_STATE_QUATERNION + HIL_SENSOR of ``state``."""
+        target, transport = self._link.peer, self._link.transport
+        if target is None or transport is None:
+            return
+        codec = self.codec
         readings = self.sensors.sample(state)
+        truth = pack_hil_state_quaternion(codec, self._truth(state))
+        sensor = pack_hil_sensor(codec, readings.imu, readings.mag, readings.baro)
         if readings.gps is not None:
-            self._send(encode_hil_gps(self.codec, readings.gps))
-        self._send(encode_hil_sensor(self.codec, readings.imu, readings.mag, readings.baro))
-
-    def _publish_truth(self, state: PlantState) -> None:
-        self._send(encode_hil_state_quaternion(self.codec, self._truth(state)))
+            transport.sendto(pack_hil_gps(codec, readings.gps) + truth + sensor, target)
+        else:
+            transport.sendto(truth + sensor, target)
 
     def _rotor_command(self) -> tuple[float, float, float, float]:
         out = self._link.last_actuator
@@ -236,7 +263,11 @@ class PlantServer:
         wall = WallClock()
         try:
             await self._peer_known.wait()
-            await self._run(wall)
+            cpu0, wall0 = time.process_time(), time.monotonic()
+            try:
+                await self._run(wall)
+            finally:
+                self._run_cpu_wall_s = (time.process_time() - cpu0, time.monotonic() - wall0)
         finally:
             wall.close()
             transport.close()
@@ -263,9 +294,7 @@ class PlantServer:
             answered: asyncio.Future[None] = loop.create_future()
             link.answered = answered
             link.waiting_for_us = state.time_us
-            # sensors first: the controller works on them while the plant packs the ground truth
-            self._publish_sensors(state)
-            self._publish_truth(state)
+            self._publish(state)
             lockstep = link.last_actuator is None or link.last_actuator.lockstep
             if lockstep and controller_present:
                 # a bare future and one timer per step: asyncio.wait_for would create a task each step
@@ -345,6 +374,8 @@ class PlantServer:
                 "bad_datagrams": stats.bad_datagrams,
                 "bad_frames": stats.bad_frames,
                 "final_pos_enu_m": list(self.state.pos_enu_m),
+                "run_cpu_s": self._run_cpu_wall_s[0],
+                "run_wall_s": self._run_cpu_wall_s[1],
             }
             cfg.summary_json.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
         stats = self.codec.stats

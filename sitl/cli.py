@@ -11,6 +11,7 @@ import signal
 import sys
 from pathlib import Path
 
+from autopilot import runtime
 from autopilot.airframe import Frame, VehicleFileError, load_builtin_vehicle, load_vehicle
 from sitl.bridge import PlantConfig, run_plant
 from sitl.demo import add_arguments as add_demo_arguments
@@ -59,6 +60,13 @@ def build_parser() -> argparse.ArgumentParser:
     plant.add_argument("--step-us", type=int, default=4000, help="lockstep step [µs] (default 4000 = 250 Hz)")
     plant.add_argument("--truth-log", type=Path, help="CSV of the ground-truth trajectory, written at exit")
     plant.add_argument("--summary-json", type=Path, help="JSON of the plant's counters, written at exit")
+    plant.add_argument("--cpu", type=int, help="pin the process to this CPU (see autopilot.runtime)")
+    plant.add_argument(
+        "--event-loop",
+        choices=runtime.EVENT_LOOPS,
+        default=runtime.DEFAULT_EVENT_LOOP,
+        help=f"(default {runtime.DEFAULT_EVENT_LOOP})",
+    )
     run = sub.add_parser("run", help="start the plant and the autopilot together")
     _add_common(run)
     run.add_argument("--script", help="setpoint script for the autopilot (see autopilot --help)")
@@ -143,7 +151,13 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="plant: %(levelname)s %(message)s")
     try:
         if args.command == "plant":
-            asyncio.run(run_plant(plant_config(args)))
+            config = plant_config(args)
+            if args.cpu is not None:
+                try:
+                    runtime.pin_to_cpu(args.cpu)
+                except ValueError as exc:
+                    raise CliError(f"--cpu: {exc}") from None
+            runtime.run(run_plant(config), args.event_loop)
             return 0
         if args.command == "demo":
             return asyncio.run(run_demo(args))

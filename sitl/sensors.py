@@ -206,6 +206,32 @@ class SensorReadings:
     gps: GpsSample | None
 
 
+class _Normals:
+    """Standard normal draws from one generator, fetched in blocks.
+
+    numpy's ``Generator.standard_normal(n)`` fills its output with the same sequence that n single
+    draws give, so taking k numbers at a time from a block of ``block`` leaves every stream exactly as
+    before (same seed, same numbers) while one numpy call serves many samples (a call costs ~1.5 µs,
+    several per 250 Hz step otherwise).
+    """
+
+    __slots__ = ("_block", "_buf", "_i", "_rng")
+
+    def __init__(self, rng: np.random.Generator, block: int) -> None:
+        self._rng, self._block = rng, block
+        self._buf: list[float] = []
+        self._i = 0
+
+    def take(self, k: int) -> list[float]:
+        """The next ``k`` standard normal numbers of the stream."""
+        i = self._i
+        if i + k > len(self._buf):
+            self._buf = self._buf[i:] + self._rng.standard_normal(max(self._block, k)).tolist()
+            i = 0
+        self._i = i + k
+        return self._buf[i : i + k]
+
+
 class SensorSuite:
     """The vehicle's sensors: truth in, noisy samples out.
 
@@ -244,10 +270,10 @@ class SensorSuite:
         self.seed = seed
         # one child stream per sensor; append new children at the end so existing streams stay put
         bias_ss, imu_ss, mag_ss, baro_ss, gps_ss = np.random.SeedSequence(seed).spawn(5)
-        self._imu_rng = np.random.default_rng(imu_ss)
-        self._mag_rng = np.random.default_rng(mag_ss)
-        self._baro_rng = np.random.default_rng(baro_ss)
-        self._gps_rng = np.random.default_rng(gps_ss)
+        self._imu_rng = _Normals(np.random.default_rng(imu_ss), 12 * 256)
+        self._mag_rng = _Normals(np.random.default_rng(mag_ss), 3 * 256)
+        self._baro_rng = _Normals(np.random.default_rng(baro_ss), 2 * 256)
+        self._gps_rng = _Normals(np.random.default_rng(gps_ss), 6 * 16)
         z = np.random.default_rng(bias_ss).standard_normal(6).tolist()
         sa, sg = noise.accel_bias_initial_sigma, noise.gyro_bias_initial_sigma
         self._accel_bias_flu_m_s2: Vec3 = (sa * z[0], sa * z[1], sa * z[2])
@@ -292,7 +318,7 @@ class SensorSuite:
         t_us = state.time_us
         last = self._imu_last_us
         self._imu_last_us = t_us
-        z = self._imu_rng.standard_normal(12).tolist()
+        z = self._imu_rng.take(12)
         if last is not None and t_us > last:
             dt_s = (t_us - last) / _US_PER_S
             sqrt_dt = math.sqrt(dt_s)
@@ -323,7 +349,7 @@ class SensorSuite:
         """
         b = mat_t_vec(quat_to_matrix(state.q_enu_flu), self._field_enu_gauss)
         s = self.noise.mag_noise_sigma_gauss
-        z = self._mag_rng.standard_normal(3).tolist()
+        z = self._mag_rng.take(3)
         return MagSample(
             timestamp_us=state.time_us,
             field_flu_gauss=(b[0] + s * z[0], b[1] + s * z[1], b[2] + s * z[2]),
@@ -339,7 +365,7 @@ class SensorSuite:
             Static pressure [hPa] and air temperature [°C].
         """
         alt_amsl_m = self.home.alt_amsl_m + state.pos_enu_m[2]
-        z = self._baro_rng.standard_normal(2).tolist()
+        z = self._baro_rng.take(2)
         return BaroSample(
             timestamp_us=state.time_us,
             pressure_hpa=isa_pressure_hpa(alt_amsl_m) + self.noise.baro_noise_sigma_hpa * z[0],
@@ -404,7 +430,7 @@ class SensorSuite:
 
     def _fix(self, state: PlantState) -> GpsSample:
         n = self.noise
-        z = self._gps_rng.standard_normal(6).tolist()
+        z = self._gps_rng.take(6)
         sh, sv, svel = n.gps_horizontal_sigma_m, n.gps_vertical_sigma_m, n.gps_velocity_sigma_m_s
         e, nn, u = state.pos_enu_m
         lat, lon, alt = self.local_frame.enu_to_geodetic(e + sh * z[0], nn + sh * z[1], u + sv * z[2])

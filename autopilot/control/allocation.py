@@ -28,6 +28,18 @@ _isfinite = math.isfinite
 _sqrt = math.sqrt
 
 
+def _clean_inverse(m: FloatArray) -> FloatArray:
+    """``M⁻¹`` without LAPACK round-off: the seed's inverses (eq. 34) have exact zeros and entries of
+    equal magnitude (±1/4, ±1/(2L), ±kF/(4kM)); LAPACK leaves ~1e-17 where a zero belongs and 1-ulp
+    differences between equal entries, and which it leaves depends on the build. Entries below 1e-12
+    of the largest become 0, and the rest are rounded to 12 significant digits, far below any
+    physical meaning and enough to restore the equalities the allocator's yaw fast path relies on."""
+    inv = np.asarray(np.linalg.inv(m), dtype=np.float64)
+    scale = float(np.abs(inv).max())
+    inv[np.abs(inv) < 1e-12 * scale] = 0.0
+    return np.asarray([[float(f"{x:.12g}") for x in row] for row in inv], dtype=np.float64)
+
+
 class Allocator:
     """Mixer and limits for one vehicle; stateless after construction."""
 
@@ -50,7 +62,7 @@ class Allocator:
     def __init__(self, vehicle: Vehicle, *, priority: bool = True) -> None:
         self.effectiveness: FloatArray = vehicle.effectiveness()
         self.mixer: FloatArray = vehicle.seed_mixer()  # M of eq. (32), derived from geometry
-        self.mixer_inverse: FloatArray = np.asarray(np.linalg.inv(self.mixer), dtype=np.float64)  # eq. (34)
+        self.mixer_inverse: FloatArray = _clean_inverse(self.mixer)  # eq. (34)
         self._m_inv: tuple[Vec4, ...] = tuple(
             (float(r[0]), float(r[1]), float(r[2]), float(r[3])) for r in self.mixer_inverse
         )
@@ -63,7 +75,11 @@ class Allocator:
         self._collective: Vec4 = (self._m_inv[0][0], self._m_inv[1][0], self._m_inv[2][0], self._m_inv[3][0])
         # ordered rotor pairs whose yaw weights differ: the only pairs that can bound the yaw scale
         self._pairs: tuple[tuple[int, int], ...] = tuple(
-            (i, j) for i in range(4) for j in range(4) if self._m_inv[i][3] != self._m_inv[j][3]
+            (i, j)
+            for i in range(4)
+            for j in range(4)
+            # equal weights (to round-off) bound nothing; a 1-ulp difference would give a bogus bound
+            if abs(self._m_inv[i][3] - self._m_inv[j][3]) > 1e-9 * max(abs(self._m_inv[i][3]), 1e-300)
         )
         # rotors whose yaw weight is +a and −a, when the yaw column has that form (fast path of step 2)
         yaw_col = [row[3] for row in self._m_inv]

@@ -8,6 +8,7 @@ and dropped.
 
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass
 from typing import Any, TypeAlias
 
@@ -61,6 +62,112 @@ def peek_msgid(data: bytes) -> int | None:
     return data[7] | (data[8] << 8) | (data[9] << 16)
 
 
+_V2_HEADER = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
+
+
+def _x25(data: bytes) -> int:
+    """X.25 / MCRF4XX checksum, computed by pymavlink's own CRC class (native via fastcrc when present)."""
+    return int(mavlink2.x25crc(data).crc)
+
+
+@dataclass(frozen=True, slots=True)
+class FastSpec:
+    """Wire layout of one message type, read from pymavlink's generated class (nothing hand-typed).
+
+    The simulator link moves four message types at 250 Hz; building and parsing pymavlink message
+    objects costs 10–25 µs each, a third of a 25×-real-time step budget. :meth:`MavlinkCodec.pack` and
+    :meth:`MavlinkCodec.unpack` frame a payload with this layout directly: the same bytes as
+    ``msg.pack`` (tests compare them byte for byte) at a fraction of the cost.
+
+    Attributes:
+        msgid: message id.
+        name: message name (``HIL_SENSOR``).
+        crc_extra: the CRC seed byte of the message definition.
+        payload: struct of the full payload in wire order (arrays flattened, extensions included).
+        names: flat field names in wire order (``controls[0]`` … for arrays).
+        message_class: the generated class (for building a message object from wire values).
+    """
+
+    msgid: int
+    name: str
+    crc_extra: int
+    payload: struct.Struct
+    names: tuple[str, ...]
+    message_class: Any
+
+    @classmethod
+    def of(cls, message_class: Any) -> FastSpec:
+        """The layout of a generated ``MAVLink_*_message`` class."""
+        mc = message_class
+        names: list[str] = []
+        for field, length, arr in zip(mc.ordered_fieldnames, mc.lengths, mc.array_lengths, strict=True):
+            names.extend([f"{field}[{i}]" for i in range(length)] if arr else [field])
+        return cls(
+            msgid=int(message_class.id),
+            name=str(message_class.msgname),
+            crc_extra=int(message_class.crc_extra),
+            payload=struct.Struct(message_class.unpacker.format),
+            names=tuple(names),
+            message_class=message_class,
+        )
+
+    def index(self, name: str) -> int:
+        """Position of a flat field in :attr:`names` (``"controls[0]"`` for array elements)."""
+        return self.names.index(name)
+
+    def _grouped(self, values: tuple[Any, ...]) -> list[Any]:
+        """Wire-order flat values → one value (or list, for arrays) per wire-order field."""
+        mc = self.message_class
+        out: list[Any] = []
+        k = 0
+        for length, arr in zip(mc.lengths, mc.array_lengths, strict=True):
+            out.append(list(values[k : k + length]) if arr else values[k])
+            k += length
+        return out
+
+    def message(self, values: tuple[Any, ...]) -> MAVLinkMessage:
+        """A pymavlink message object holding ``values`` (flat, wire order)."""
+        mc = self.message_class
+        grouped = self._grouped(values)
+        # the constructor takes fields in definition order; ``orders[i]`` is field i's wire position
+        return mc(*(grouped[mc.orders[i]] for i in range(len(mc.fieldnames))))
+
+    def values_of(self, msg: MAVLinkMessage) -> tuple[Any, ...]:
+        """Flat wire-order values of a pymavlink message object of this type."""
+        mc = self.message_class
+        out: list[Any] = []
+        for field, arr in zip(mc.ordered_fieldnames, mc.array_lengths, strict=True):
+            v = getattr(msg, field)
+            if arr:
+                out.extend(v)
+            else:
+                out.append(v)
+        return tuple(out)
+
+
+def split_frames(data: bytes) -> list[tuple[int, bytes]] | None:
+    """A datagram that is a clean run of whole MAVLink 2 frames → ``[(msgid, frame), …]``, else None.
+
+    Lengths are taken from the frames' own headers; CRCs are checked when a frame is decoded. Anything
+    else (MAVLink 1, garbage, a truncated tail) returns None, and the caller uses the general parser.
+    """
+    out: list[tuple[int, bytes]] = []
+    n = len(data)
+    off = 0
+    while off < n:
+        if n - off < _V2_HEADER_LEN + _V2_CRC_LEN or data[off] != _V2_MARKER:
+            return None
+        end = off + _V2_HEADER_LEN + data[off + 1] + _V2_CRC_LEN
+        if data[off + 2] & _V2_SIGNED:
+            end += _V2_SIGNATURE_LEN
+        if end > n:
+            return None
+        out.append((data[off + 7] | (data[off + 8] << 8) | (data[off + 9] << 16), data[off:end]))
+        off = end
+    return out
+
+
 class MavlinkCodec:
     """Encoder and per-datagram decoder for one local identity (system id, component id)."""
 
@@ -95,6 +202,76 @@ class MavlinkCodec:
         mav.seq = (mav.seq + 1) % 256
         self.stats.messages_out += 1
         return data
+
+    def frames(self, data: bytes) -> list[tuple[int, bytes]] | None:
+        """:func:`split_frames` of one datagram, counted in the stats when it splits cleanly (a None
+        answer is left for :meth:`decode_datagram`, which counts the datagram itself)."""
+        out = split_frames(data)
+        if out is not None:
+            self.stats.datagrams_in += 1
+        return out
+
+    def pack(self, spec: FastSpec, values: tuple[Any, ...]) -> bytes:
+        """One MAVLink 2 frame of ``spec`` holding ``values`` (flat, wire order), byte-identical to
+        ``encode(spec.message(values))``: trailing zero bytes trimmed, next sequence number, CRC extra.
+
+        Raises:
+            ValueError: this codec signs outgoing messages (the fast path does not sign; the simulator
+                link is unsigned, as PX4's is).
+        """
+        mav = self._mav
+        if mav.signing.sign_outgoing:
+            raise ValueError("FastSpec packing does not sign; use encode() on a signing link")
+        payload = spec.payload.pack(*values)
+        n = len(payload)
+        while n > 1 and payload[n - 1] == 0:
+            n -= 1
+        msgid = spec.msgid
+        head = _V2_HEADER.pack(
+            _V2_MARKER, n, 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, msgid & 0xFFFF, msgid >> 16
+        )
+        body = head + payload[:n]
+        mav.seq = (mav.seq + 1) % 256
+        self.stats.messages_out += 1
+        return body + _CRC.pack(_x25(body[1:] + bytes((spec.crc_extra,))))
+
+    def unpack(self, spec: FastSpec, frame: bytes) -> tuple[Any, ...] | None:
+        """Flat wire-order values of one unsigned MAVLink 2 frame of ``spec``; None (counted as a bad
+        frame) when its length, id or CRC is wrong. A signed frame returns None uncounted: decode it
+        with :meth:`decode_frame`, which checks signatures."""
+        stats = self.stats
+        stats.messages_in += 1
+        if frame[2] & _V2_SIGNED:
+            stats.messages_in -= 1
+            return None
+        plen = frame[1]
+        size = spec.payload.size
+        if (
+            len(frame) != _V2_HEADER_LEN + plen + _V2_CRC_LEN
+            or plen > size
+            or (frame[7] | (frame[8] << 8) | (frame[9] << 16)) != spec.msgid
+            or _CRC.unpack_from(frame, _V2_HEADER_LEN + plen)[0]
+            != _x25(frame[1 : _V2_HEADER_LEN + plen] + bytes((spec.crc_extra,)))
+        ):
+            stats.messages_in -= 1
+            stats.bad_frames += 1
+            stats.bad_datagrams += 1
+            return None
+        payload = frame[_V2_HEADER_LEN : _V2_HEADER_LEN + plen]
+        if plen < size:  # MAVLink 2 trims trailing zeros: put them back
+            payload += bytes(size - plen)
+        return spec.payload.unpack(payload)
+
+    def decode_frame(self, frame: bytes) -> MAVLinkMessage | None:
+        """One whole MAVLink 2 frame through pymavlink's decoder (CRC, signature); None if undecodable."""
+        try:
+            msg = self._mav.decode(bytearray(frame))
+        except Exception:  # pymavlink raises assorted error types on hostile input
+            self.stats.bad_datagrams += 1
+            self.stats.bad_frames += 1
+            return None
+        self.stats.messages_in += 1
+        return msg
 
     def decode_datagram(self, data: bytes) -> list[MAVLinkMessage]:
         """All valid messages in one datagram, in order; anything undecodable is counted and skipped."""

@@ -15,12 +15,13 @@ actuator commands, the autopilot does the reverse. Frames and units change here 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.airframe import STANDARD_GRAVITY_M_S2, Frame
 from autopilot.environment import isa_altitude_m
-from autopilot.mavlink.codec import MavlinkCodec, MAVLinkMessage
+from autopilot.mavlink.codec import FastSpec, MavlinkCodec, MAVLinkMessage
 from autopilot.mavlink.frames import (
     enu_to_ned,
     flu_to_frd,
@@ -51,6 +52,16 @@ class HilDecodeError(ValueError):
     """A simulator message whose content is unusable (non-finite values, impossible fields)."""
 
 
+# Wire layouts from pymavlink's generated classes. Each message has one function building its flat
+# wire-order values and one reading them; the pymavlink-object API (encode_* / decode_*) and the fast
+# frame API (pack_* / unpack_*) both go through those, so they cannot disagree.
+HIL_SENSOR = FastSpec.of(mavlink2.MAVLink_hil_sensor_message)
+HIL_GPS = FastSpec.of(mavlink2.MAVLink_hil_gps_message)
+HIL_STATE_QUATERNION = FastSpec.of(mavlink2.MAVLink_hil_state_quaternion_message)
+HIL_ACTUATOR_CONTROLS = FastSpec.of(mavlink2.MAVLink_hil_actuator_controls_message)
+Values = tuple[Any, ...]
+
+
 def _finite(*values: float) -> bool:
     # x − x is 0.0 for finite x and NaN for NaN/±Inf; one sum checks them all
     total = sum(values)
@@ -60,10 +71,8 @@ def _finite(*values: float) -> bool:
 # --- sensors ---------------------------------------------------------------------------------------
 
 
-def encode_hil_sensor(
-    codec: MavlinkCodec, imu: ImuSample, mag: MagSample | None, baro: BaroSample | None
-) -> MAVLinkMessage:
-    """HIL_SENSOR (id 0) with the groups present; ``time_usec`` is the IMU sample time."""
+def hil_sensor_values(imu: ImuSample, mag: MagSample | None, baro: BaroSample | None) -> Values:
+    """HIL_SENSOR (id 0) wire values with the groups present; ``time_usec`` is the IMU sample time."""
     ax, ay, az = flu_to_frd(imu.accel_flu_m_s2)
     gx, gy, gz = flu_to_frd(imu.gyro_flu_rad_s)
     bits = ACCEL_BITS | GYRO_BITS
@@ -76,7 +85,8 @@ def encode_hil_sensor(
         pressure, temperature = baro.pressure_hpa, baro.temperature_c
         pressure_alt = isa_altitude_m(pressure) if pressure > 0.0 else 0.0
         bits |= BARO_BITS
-    return codec.mav.hil_sensor_encode(
+    # wire order: time_usec, acc, gyro, mag, abs/diff pressure, pressure_alt, temperature, fields, id
+    return (
         imu.timestamp_us,
         ax,
         ay,
@@ -96,42 +106,62 @@ def encode_hil_sensor(
     )
 
 
-def decode_hil_sensor(msg: MAVLinkMessage) -> tuple[ImuSample | None, MagSample | None, BaroSample | None]:
-    """The complete sensor groups of a HIL_SENSOR; incomplete groups are ignored, as PX4 does.
+def hil_sensor_samples(v: Values) -> tuple[ImuSample | None, MagSample | None, BaroSample | None]:
+    """The complete sensor groups of HIL_SENSOR wire values; incomplete groups are ignored, as PX4 does.
 
     Raises:
         HilDecodeError: a present group holds NaN/Inf, or the pressure is not positive.
     """
-    t = int(msg.time_usec)
-    bits = int(msg.fields_updated)
+    t = int(v[0])
+    bits = int(v[14])
     imu = mag = baro = None
     if bits & (ACCEL_BITS | GYRO_BITS) == ACCEL_BITS | GYRO_BITS:
-        acc = (float(msg.xacc), float(msg.yacc), float(msg.zacc))
-        gyr = (float(msg.xgyro), float(msg.ygyro), float(msg.zgyro))
-        if not _finite(*acc, *gyr):
+        if not _finite(v[1], v[2], v[3], v[4], v[5], v[6]):
             raise HilDecodeError("HIL_SENSOR accel/gyro not finite")
-        imu = ImuSample(t, frd_to_flu(acc), frd_to_flu(gyr))
+        # FRD → FLU: y and z change sign (frames.frd_to_flu, written out: this runs at 250 Hz)
+        imu = ImuSample(t, (v[1], -v[2], -v[3]), (v[4], -v[5], -v[6]))
     if bits & MAG_BITS == MAG_BITS:
-        field = (float(msg.xmag), float(msg.ymag), float(msg.zmag))
-        if not _finite(*field):
+        if not _finite(v[7], v[8], v[9]):
             raise HilDecodeError("HIL_SENSOR magnetometer not finite")
-        mag = MagSample(t, frd_to_flu(field))
+        mag = MagSample(t, (v[7], -v[8], -v[9]))
     if bits & BARO_BITS == BARO_BITS:
-        pressure, temperature = float(msg.abs_pressure), float(msg.temperature)
+        pressure, temperature = float(v[10]), float(v[13])
         if not (_finite(pressure, temperature) and pressure > 0.0):
             raise HilDecodeError(f"HIL_SENSOR baro unusable: {pressure} hPa")
         baro = BaroSample(t, pressure, temperature)
     return imu, mag, baro
 
 
-def encode_hil_gps(codec: MavlinkCodec, gps: GpsSample) -> MAVLinkMessage:
-    """HIL_GPS in degE7 / mm / cm/s NED."""
+def encode_hil_sensor(
+    codec: MavlinkCodec,  # noqa: ARG001 - kept for a uniform encode_* signature
+    imu: ImuSample,
+    mag: MagSample | None,
+    baro: BaroSample | None,
+) -> MAVLinkMessage:
+    """HIL_SENSOR as a pymavlink message (see :func:`hil_sensor_values`)."""
+    return HIL_SENSOR.message(hil_sensor_values(imu, mag, baro))
+
+
+def pack_hil_sensor(
+    codec: MavlinkCodec, imu: ImuSample, mag: MagSample | None, baro: BaroSample | None
+) -> bytes:
+    """HIL_SENSOR as a MAVLink 2 frame (the 250 Hz path)."""
+    return codec.pack(HIL_SENSOR, hil_sensor_values(imu, mag, baro))
+
+
+def decode_hil_sensor(msg: MAVLinkMessage) -> tuple[ImuSample | None, MagSample | None, BaroSample | None]:
+    """:func:`hil_sensor_samples` of a pymavlink HIL_SENSOR message."""
+    return hil_sensor_samples(HIL_SENSOR.values_of(msg))
+
+
+def hil_gps_values(gps: GpsSample) -> Values:
+    """HIL_GPS wire values in degE7 / mm / cm/s NED."""
     vn, ve, vd = enu_to_ned(gps.vel_enu_m_s)
     ground_speed = math.hypot(vn, ve)
     cog = round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100.0) % 36000 if ground_speed > 0.05 else 65535
-    return codec.mav.hil_gps_encode(
+    # wire order: time_usec, lat, lon, alt, eph, epv, vel, vn, ve, vd, cog, fix_type, satellites, id, yaw
+    return (
         gps.timestamp_us,
-        gps.fix_type,
         round(gps.lat_deg * 1e7),
         round(gps.lon_deg * 1e7),
         round(gps.alt_amsl_m * 1000.0),
@@ -142,39 +172,55 @@ def encode_hil_gps(codec: MavlinkCodec, gps: GpsSample) -> MAVLinkMessage:
         round(ve * 100.0),
         round(vd * 100.0),
         cog,
+        gps.fix_type,
         gps.satellites,
         0,
         0,
     )
 
 
-def decode_hil_gps(msg: MAVLinkMessage) -> GpsSample:
-    """GpsSample from HIL_GPS.
+def hil_gps_sample(v: Values) -> GpsSample:
+    """GpsSample from HIL_GPS wire values.
 
     Raises:
         HilDecodeError: latitude/longitude out of range.
     """
-    lat, lon = msg.lat / 1e7, msg.lon / 1e7
+    lat, lon = v[1] / 1e7, v[2] / 1e7
     if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
         raise HilDecodeError(f"HIL_GPS position out of range: {lat}, {lon}")
     return GpsSample(
-        timestamp_us=int(msg.time_usec),
+        timestamp_us=int(v[0]),
         lat_deg=lat,
         lon_deg=lon,
-        alt_amsl_m=msg.alt / 1000.0,
-        vel_enu_m_s=ned_to_enu((msg.vn / 100.0, msg.ve / 100.0, msg.vd / 100.0)),
-        eph_m=msg.eph / 100.0,
-        epv_m=msg.epv / 100.0,
-        fix_type=int(msg.fix_type),
-        satellites=int(msg.satellites_visible),
+        alt_amsl_m=v[3] / 1000.0,
+        vel_enu_m_s=ned_to_enu((v[7] / 100.0, v[8] / 100.0, v[9] / 100.0)),
+        eph_m=v[4] / 100.0,
+        epv_m=v[5] / 100.0,
+        fix_type=int(v[11]),
+        satellites=int(v[12]),
     )
+
+
+def encode_hil_gps(codec: MavlinkCodec, gps: GpsSample) -> MAVLinkMessage:  # noqa: ARG001 - uniform signature
+    """HIL_GPS as a pymavlink message (see :func:`hil_gps_values`)."""
+    return HIL_GPS.message(hil_gps_values(gps))
+
+
+def pack_hil_gps(codec: MavlinkCodec, gps: GpsSample) -> bytes:
+    """HIL_GPS as a MAVLink 2 frame."""
+    return codec.pack(HIL_GPS, hil_gps_values(gps))
+
+
+def decode_hil_gps(msg: MAVLinkMessage) -> GpsSample:
+    """:func:`hil_gps_sample` of a pymavlink HIL_GPS message."""
+    return hil_gps_sample(HIL_GPS.values_of(msg))
 
 
 # --- ground truth ----------------------------------------------------------------------------------
 
 
-def encode_hil_state_quaternion(codec: MavlinkCodec, truth: GroundTruth) -> MAVLinkMessage:
-    """HIL_STATE_QUATERNION from the plant's true state."""
+def hil_state_quaternion_values(truth: GroundTruth) -> Values:
+    """HIL_STATE_QUATERNION wire values from the plant's true state."""
     q = q_enu_flu_to_ned_frd(truth.q_enu_flu)
     p, q_rate, r = flu_to_frd(truth.rate_flu_rad_s)
     vn, ve, vd = enu_to_ned(truth.vel_enu_m_s)
@@ -184,18 +230,22 @@ def encode_hil_state_quaternion(codec: MavlinkCodec, truth: GroundTruth) -> MAVL
     def mg(v: float) -> int:
         return max(-32768, min(32767, round(v * _MG_PER_M_S2)))
 
-    return codec.mav.hil_state_quaternion_encode(
+    def cm(v: float) -> int:
+        return max(-32768, min(32767, round(v * 100.0)))
+
+    # wire order: time_usec, q[4], rates, lat, lon, alt, vx, vy, vz, ind/true airspeed, acc
+    return (
         truth.timestamp_us,
-        q,
+        *q,
         p,
         q_rate,
         r,
         round(truth.lat_deg * 1e7),
         round(truth.lon_deg * 1e7),
         round(truth.alt_amsl_m * 1000.0),
-        max(-32768, min(32767, round(vn * 100.0))),
-        max(-32768, min(32767, round(ve * 100.0))),
-        max(-32768, min(32767, round(vd * 100.0))),
+        cm(vn),
+        cm(ve),
+        cm(vd),
         speed_cm_s,
         speed_cm_s,
         mg(ax),
@@ -204,48 +254,81 @@ def encode_hil_state_quaternion(codec: MavlinkCodec, truth: GroundTruth) -> MAVL
     )
 
 
-def decode_hil_state_quaternion(msg: MAVLinkMessage) -> GroundTruth:
-    """GroundTruth from HIL_STATE_QUATERNION (``pos_enu_m`` is left at zero: the wire has none)."""
-    qw, qx, qy, qz = (float(c) for c in msg.attitude_quaternion)
+def hil_state_quaternion_truth(v: Values) -> GroundTruth:
+    """GroundTruth from HIL_STATE_QUATERNION wire values (``pos_enu_m`` is left at zero: the wire has none).
+
+    Raises:
+        HilDecodeError: the attitude quaternion is not finite or far from unit length.
+    """
+    qw, qx, qy, qz = float(v[1]), float(v[2]), float(v[3]), float(v[4])
     if not _finite(qw, qx, qy, qz) or qw * qw + qx * qx + qy * qy + qz * qz < 0.5:
         raise HilDecodeError("HIL_STATE_QUATERNION attitude unusable")
     return GroundTruth(
-        timestamp_us=int(msg.time_usec),
-        lat_deg=msg.lat / 1e7,
-        lon_deg=msg.lon / 1e7,
-        alt_amsl_m=msg.alt / 1000.0,
+        timestamp_us=int(v[0]),
+        lat_deg=v[8] / 1e7,
+        lon_deg=v[9] / 1e7,
+        alt_amsl_m=v[10] / 1000.0,
         pos_enu_m=(0.0, 0.0, 0.0),
-        vel_enu_m_s=ned_to_enu((msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0)),
+        vel_enu_m_s=ned_to_enu((v[11] / 100.0, v[12] / 100.0, v[13] / 100.0)),
         q_enu_flu=q_ned_frd_to_enu_flu((qw, qx, qy, qz)),
-        rate_flu_rad_s=frd_to_flu((float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed))),
-        accel_flu_m_s2=frd_to_flu(
-            (msg.xacc / _MG_PER_M_S2, msg.yacc / _MG_PER_M_S2, msg.zacc / _MG_PER_M_S2)
-        ),
+        rate_flu_rad_s=frd_to_flu((float(v[5]), float(v[6]), float(v[7]))),
+        accel_flu_m_s2=frd_to_flu((v[16] / _MG_PER_M_S2, v[17] / _MG_PER_M_S2, v[18] / _MG_PER_M_S2)),
     )
+
+
+def encode_hil_state_quaternion(codec: MavlinkCodec, truth: GroundTruth) -> MAVLinkMessage:  # noqa: ARG001
+    """HIL_STATE_QUATERNION as a pymavlink message (see :func:`hil_state_quaternion_values`)."""
+    return HIL_STATE_QUATERNION.message(hil_state_quaternion_values(truth))
+
+
+def pack_hil_state_quaternion(codec: MavlinkCodec, truth: GroundTruth) -> bytes:
+    """HIL_STATE_QUATERNION as a MAVLink 2 frame (the 250 Hz path)."""
+    return codec.pack(HIL_STATE_QUATERNION, hil_state_quaternion_values(truth))
+
+
+def decode_hil_state_quaternion(msg: MAVLinkMessage) -> GroundTruth:
+    """:func:`hil_state_quaternion_truth` of a pymavlink HIL_STATE_QUATERNION message."""
+    return hil_state_quaternion_truth(HIL_STATE_QUATERNION.values_of(msg))
 
 
 # --- actuators -------------------------------------------------------------------------------------
 
+_ZERO12 = (0.0,) * 12
 
-def encode_hil_actuator_controls(codec: MavlinkCodec, frame: Frame, out: ActuatorOutputs) -> MAVLinkMessage:
-    """HIL_ACTUATOR_CONTROLS: rotors in wire order, all zero when disarmed (PX4 PWMSim behaviour)."""
+
+def hil_actuator_controls_values(frame: Frame, out: ActuatorOutputs) -> Values:
+    """HIL_ACTUATOR_CONTROLS wire values: rotors in wire order, all zero when disarmed (PX4 PWMSim)."""
     motors = seed_to_wire(frame, out.rotor_norm) if out.armed else (0.0, 0.0, 0.0, 0.0)
-    controls = [min(1.0, max(0.0, m)) for m in motors] + [0.0] * 12
+    m0, m1, m2, m3 = (min(1.0, max(0.0, m)) for m in motors)
     mode = _CUSTOM_MODE_ENABLED | (_ARMED if out.armed else 0)
-    return codec.mav.hil_actuator_controls_encode(
-        out.timestamp_us, controls, mode, _LOCKSTEP if out.lockstep else 0
+    # wire order: time_usec, flags, controls[16], mode
+    return (out.timestamp_us, _LOCKSTEP if out.lockstep else 0, m0, m1, m2, m3, *_ZERO12, mode)
+
+
+def hil_actuator_outputs(frame: Frame, v: Values) -> ActuatorOutputs:
+    """ActuatorOutputs (seed numbering) from HIL_ACTUATOR_CONTROLS wire values; NaN or out-of-range
+    motors → 0 (below) or 1 (above)."""
+    motors = [c if math.isfinite(c) and 0.0 <= c <= 1.0 else (1.0 if c > 1.0 else 0.0) for c in v[2:6]]
+    armed = bool(int(v[18]) & _ARMED)
+    rotor = wire_to_seed(frame, (motors[0], motors[1], motors[2], motors[3]))
+    return ActuatorOutputs(
+        timestamp_us=int(v[0]),
+        rotor_norm=rotor if armed else (0.0, 0.0, 0.0, 0.0),
+        armed=armed,
+        lockstep=bool(int(v[1]) & _LOCKSTEP),
     )
+
+
+def encode_hil_actuator_controls(codec: MavlinkCodec, frame: Frame, out: ActuatorOutputs) -> MAVLinkMessage:  # noqa: ARG001
+    """HIL_ACTUATOR_CONTROLS as a pymavlink message (see :func:`hil_actuator_controls_values`)."""
+    return HIL_ACTUATOR_CONTROLS.message(hil_actuator_controls_values(frame, out))
+
+
+def pack_hil_actuator_controls(codec: MavlinkCodec, frame: Frame, out: ActuatorOutputs) -> bytes:
+    """HIL_ACTUATOR_CONTROLS as a MAVLink 2 frame (the 250 Hz path)."""
+    return codec.pack(HIL_ACTUATOR_CONTROLS, hil_actuator_controls_values(frame, out))
 
 
 def decode_hil_actuator_controls(frame: Frame, msg: MAVLinkMessage) -> ActuatorOutputs:
-    """ActuatorOutputs (seed numbering) from HIL_ACTUATOR_CONTROLS; NaN or out-of-range motors → 0."""
-    raw = [float(c) for c in msg.controls[:4]]
-    motors = [c if math.isfinite(c) and 0.0 <= c <= 1.0 else (1.0 if c > 1.0 else 0.0) for c in raw]
-    armed = bool(int(msg.mode) & _ARMED)
-    rotor = wire_to_seed(frame, (motors[0], motors[1], motors[2], motors[3]))
-    return ActuatorOutputs(
-        timestamp_us=int(msg.time_usec),
-        rotor_norm=rotor if armed else (0.0, 0.0, 0.0, 0.0),
-        armed=armed,
-        lockstep=bool(int(msg.flags) & _LOCKSTEP),
-    )
+    """:func:`hil_actuator_outputs` of a pymavlink HIL_ACTUATOR_CONTROLS message."""
+    return hil_actuator_outputs(frame, HIL_ACTUATOR_CONTROLS.values_of(msg))

@@ -101,17 +101,24 @@ def test_thrust_formulas_eq35(vehicle: Vehicle) -> None:
         assert f == pytest.approx(expected, rel=1e-12, abs=1e-12)
 
 
+def _sign(v: tuple[float, ...]) -> list[int]:
+    """Sign of each entry, with round-off (|x| < 1e-12 of a unit command) counted as zero: the matrix
+    is derived from rotor angles, so cos 90° leaves ~1e-17 where the seed has an exact 0, and its sign
+    depends on the LAPACK build."""
+    return [int(np.sign(x)) if abs(x) > 1e-12 else 0 for x in v]
+
+
 def test_step19_sign_checks() -> None:
     # + : a positive roll command raises rotor 2 only; positive pitch raises the rear rotor 3
     plus = Allocator(load_builtin_vehicle(Frame.PLUS))
-    d_roll = np.array(plus.thrusts_unlimited((0.0, 1.0, 0.0, 0.0)))
-    d_pitch = np.array(plus.thrusts_unlimited((0.0, 0.0, 1.0, 0.0)))
-    assert list(np.sign(d_roll)) == [0, 1, 0, -1]
-    assert list(np.sign(d_pitch)) == [-1, 0, 1, 0]
+    d_roll = _sign(plus.thrusts_unlimited((0.0, 1.0, 0.0, 0.0)))
+    d_pitch = _sign(plus.thrusts_unlimited((0.0, 0.0, 1.0, 0.0)))
+    assert d_roll == [0, 1, 0, -1]
+    assert d_pitch == [-1, 0, 1, 0]
     # X : roll raises 1 and 4 (on +y) and lowers 2 and 3; pitch raises the rear pair 3 and 4
     x = Allocator(load_builtin_vehicle(Frame.X))
-    assert list(np.sign(x.thrusts_unlimited((0.0, 1.0, 0.0, 0.0)))) == [1, -1, -1, 1]
-    assert list(np.sign(x.thrusts_unlimited((0.0, 0.0, 1.0, 0.0)))) == [-1, -1, 1, 1]
+    assert _sign(x.thrusts_unlimited((0.0, 1.0, 0.0, 0.0))) == [1, -1, -1, 1]
+    assert _sign(x.thrusts_unlimited((0.0, 0.0, 1.0, 0.0))) == [-1, -1, 1, 1]
 
 
 def test_roll_torque_ratio_sqrt2_at_equal_L_step8() -> None:

@@ -422,3 +422,13 @@ def test_mag_baro_and_gps_noise_sigmas(rest: PlantState) -> None:
         [noise.gps_horizontal_sigma_m, noise.gps_horizontal_sigma_m, noise.gps_vertical_sigma_m], rel=0.1
     )
     assert np.array(vel).std(axis=0, ddof=1) == pytest.approx([noise.gps_velocity_sigma_m_s] * 3, rel=0.1)
+
+
+def test_block_draws_give_the_same_stream_as_single_draws() -> None:
+    """The sensors' buffered normal draws reproduce numpy's one-call-per-sample stream exactly."""
+    from sitl.sensors import _Normals  # noqa: PLC0415 - private helper under test
+
+    single = np.random.default_rng(11)
+    buffered = _Normals(np.random.default_rng(11), 50)
+    for k in (12, 3, 2, 6, 12, 49, 51, 1):
+        assert buffered.take(k) == single.standard_normal(k).tolist()

@@ -1,0 +1,57 @@
+"""Process runtime choices shared by the ``autopilot`` and ``sitl`` programs: event loop and CPU.
+
+* Event loop: ``uvloop`` (libuv, a drop-in asyncio loop) by default, plain ``asyncio`` on request. The
+  code is asyncio either way; on this project's lockstep ping-pong uvloop cuts the loop's own cost per
+  wake-up several-fold (a bare two-process UDP ping-pong on one core: 49 µs round trip with asyncio,
+  9 µs with uvloop; ``tools/bench_sitl.py`` reports both).
+* CPU: a lockstep exchange is strictly sequential (the plant waits for the controller and vice versa),
+  so nothing runs in parallel, and on a virtual machine each cross-core wake-up costs tens of µs
+  (measured here: 76 µs blocking-socket round trip across two cores, 8 µs on one). ``sitl run`` therefore
+  pins both processes to one CPU in lockstep; ``--cpu`` does it for a process started by hand.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import importlib.util
+import os
+from collections.abc import Coroutine
+from typing import Any, TypeVar
+
+T = TypeVar("T")
+EVENT_LOOPS = ("uvloop", "asyncio")
+DEFAULT_EVENT_LOOP = "uvloop" if importlib.util.find_spec("uvloop") is not None else "asyncio"
+
+
+def run(main: Coroutine[Any, Any, T], event_loop: str = DEFAULT_EVENT_LOOP) -> T:
+    """Run ``main`` to completion on the chosen event loop (``"uvloop"`` or ``"asyncio"``)."""
+    if event_loop == "uvloop":
+        import uvloop  # noqa: PLC0415 - only when chosen
+
+        return uvloop.run(main)
+    if event_loop == "asyncio":
+        return asyncio.run(main)
+    main.close()
+    raise ValueError(f"unknown event loop {event_loop!r}; choose one of {', '.join(EVENT_LOOPS)}")
+
+
+def allowed_cpus() -> list[int]:
+    """The CPUs this process may run on, ascending."""
+    return sorted(os.sched_getaffinity(0))
+
+
+def lockstep_cpu() -> int:
+    """The CPU a lockstep pair shares: the last allowed one (CPU 0 takes most interrupts)."""
+    return allowed_cpus()[-1]
+
+
+def pin_to_cpu(cpu: int) -> None:
+    """Restrict this process to ``cpu``.
+
+    Raises:
+        ValueError: ``cpu`` is not one this process may use.
+    """
+    cpus = allowed_cpus()
+    if cpu not in cpus:
+        raise ValueError(f"CPU {cpu} is not available (allowed: {', '.join(map(str, cpus))})")
+    os.sched_setaffinity(0, {cpu})
