@@ -22,6 +22,7 @@ import csv
 import json
 import logging
 import math
+import socket
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -103,6 +104,9 @@ class AppConfig:
         sim_timeout_s: wall time without simulator messages that counts as "simulator lost" [s].
         links: MAVLink ground links (empty: no ground interface).
         params_file: where parameter changes persist (None: not persisted).
+        busy_poll_us: in lockstep, after a tick poll the simulator socket for the next sensor datagram
+            for up to this long [µs] before sleeping in the event loop (0: never); see
+            :class:`sitl.bridge.PlantConfig` for why, and the cost (a busy core).
     """
 
     vehicle: Vehicle
@@ -118,6 +122,7 @@ class AppConfig:
     sim_timeout_s: float = 0.15
     links: tuple[LinkConfig, ...] = ()
     params_file: Path | None = None
+    busy_poll_us: int = 0
 
 
 @dataclass(slots=True)
@@ -191,6 +196,7 @@ class FlightController:
         self.executor: MissionExecutor | None = None
         self._mission_report: tuple[int, int] | None = None
         self._cpu_t0: tuple[float, float] | None = None
+        self._sim_sock: socket.socket | None = None
         if config.links:
             sysid = 1 + config.instance
             self.params_service = ParamService(
@@ -560,8 +566,29 @@ class FlightController:
             out.append(cache[key])
         return out
 
+    def _busy_poll(self, now_us: int, budget_us: int) -> bool:
+        """Read the simulator socket directly until a sensor sample moves time past ``now_us`` or
+        ``budget_us`` passes; True when time moved."""
+        sock = self._sim_sock
+        if sock is None:
+            return False
+        deadline = time.perf_counter() + budget_us * 1e-6
+        recv = sock.recvfrom
+        while self._sensor_time_us <= now_us:
+            try:
+                data, addr = recv(65536)
+            except BlockingIOError:
+                if time.perf_counter() > deadline:
+                    return False
+                continue
+            except OSError:
+                return False
+            self.on_sim_datagram(data, addr)
+        return True
+
     async def _control_task(self) -> None:
         await self._first_sensor.wait()
+        busy = self.config.busy_poll_us if self.config.lockstep else 0
         self._cpu_t0 = (time.process_time(), time.monotonic())
         next_us = self.clock.now_us()
         k = 0
@@ -578,6 +605,8 @@ class FlightController:
             self._tick(k, now_us)
             if self.ground is not None:
                 self.ground.poll_if_due()  # telemetry right after a tick, never just before one
+            if busy and self._busy_poll(now_us, busy):
+                await asyncio.sleep(0)  # the next sample is here: still let the other tasks run
             k += 1
             next_us += self.period_us
             if now_us - next_us > self.period_us:  # missed whole periods: resynchronise, don't burst
@@ -647,9 +676,11 @@ class FlightController:
     async def run(self) -> None:
         """Open the simulator link and run the tasks until stopped or the duration is reached."""
         loop = asyncio.get_running_loop()
-        transport, _ = await loop.create_datagram_endpoint(
-            lambda: _SimProtocol(self), local_addr=("127.0.0.1", 0), family=2
-        )
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.setblocking(False)
+        sock.bind(("127.0.0.1", 0))
+        transport, _ = await loop.create_datagram_endpoint(lambda: _SimProtocol(self), sock=sock)
+        self._sim_sock = sock
         self._transport = transport
         self.local_port = int(transport.get_extra_info("sockname")[1])
         if self.ground is not None:

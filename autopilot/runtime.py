@@ -55,3 +55,26 @@ def pin_to_cpu(cpu: int) -> None:
     if cpu not in cpus:
         raise ValueError(f"CPU {cpu} is not available (allowed: {', '.join(map(str, cpus))})")
     os.sched_setaffinity(0, {cpu})
+
+
+def pair_cpu(choice: str, *, lockstep: bool) -> int | None:
+    """The CPU for a plant + autopilot pair from a ``--cpu`` choice.
+
+    Args:
+        choice: ``"auto"`` (one shared CPU in lockstep, none in real time), ``"none"``, or a CPU number.
+        lockstep: whether the pair runs in lockstep (plant speed factor 0).
+
+    Raises:
+        ValueError: not ``auto``/``none``/an allowed CPU number.
+    """
+    if choice == "auto":
+        return lockstep_cpu() if lockstep else None
+    if choice == "none":
+        return None
+    try:
+        cpu = int(choice)
+    except ValueError:
+        raise ValueError(f"expected auto, none or a CPU number, got {choice!r}") from None
+    if cpu not in allowed_cpus():
+        raise ValueError(f"CPU {cpu} is not available (allowed: {', '.join(map(str, allowed_cpus()))})")
+    return cpu

@@ -28,6 +28,7 @@ import contextlib
 import json
 import logging
 import signal
+import socket
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -73,6 +74,10 @@ class PlantConfig:
         duration_s: simulated seconds to run, then exit (None: until stopped).
         truth_log: CSV file for the ground-truth trajectory (None: no log).
         summary_json: JSON file for the run's counters at exit (None: none).
+        busy_poll_us: in lockstep, poll the socket for the controller's answer for up to this long
+            [µs] before sleeping in the event loop (0: never). A sleeping process on another core is
+            woken by an inter-processor interrupt, tens of µs on a virtual machine; a polling one
+            sees the datagram at once. Costs a busy core; meant for two otherwise idle cores.
     """
 
     vehicle: Vehicle
@@ -87,6 +92,7 @@ class PlantConfig:
     duration_s: float | None = None
     truth_log: Path | None = None
     summary_json: Path | None = None
+    busy_poll_us: int = 0
 
 
 @dataclass(slots=True)
@@ -138,6 +144,7 @@ class PlantServer:
         self._truth_rows: list[str] = []
         self._stopping = False
         self.bound_port: int | None = None
+        self._sock: socket.socket | None = None
         self._run_cpu_wall_s = (0.0, 0.0)  # process CPU and wall time of the stepping loop [s]
 
     # --- receive ---------------------------------------------------------------------------------
@@ -241,6 +248,24 @@ class PlantServer:
         else:
             transport.sendto(truth + sensor, target)
 
+    def _busy_poll(self, answered: asyncio.Future[None], budget_us: int) -> None:
+        """Read the socket directly until ``answered`` is done or ``budget_us`` passes (see config)."""
+        sock = self._sock
+        if sock is None:
+            return
+        deadline = time.perf_counter() + budget_us * 1e-6
+        recv = sock.recvfrom
+        while not answered.done():
+            try:
+                data, addr = recv(65536)
+            except BlockingIOError:
+                if time.perf_counter() > deadline:
+                    return
+                continue
+            except OSError:
+                return
+            self.on_datagram(data, addr)
+
     def _rotor_command(self) -> tuple[float, float, float, float]:
         out = self._link.last_actuator
         if out is None or not out.armed:
@@ -253,9 +278,15 @@ class PlantServer:
         """Bind, wait for a controller, then step until ``duration_s`` or :meth:`stop`."""
         cfg = self.config
         loop = asyncio.get_running_loop()
-        transport, _ = await loop.create_datagram_endpoint(
-            lambda: _Protocol(self), local_addr=(cfg.host, cfg.port)
-        )
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.setblocking(False)
+        try:
+            sock.bind((cfg.host, cfg.port))
+        except OSError:
+            sock.close()
+            raise
+        transport, _ = await loop.create_datagram_endpoint(lambda: _Protocol(self), sock=sock)
+        self._sock = sock
         self._link.transport = transport
         self.bound_port = int(transport.get_extra_info("sockname")[1])
         if ready is not None:
@@ -295,8 +326,10 @@ class PlantServer:
             link.answered = answered
             link.waiting_for_us = state.time_us
             self._publish(state)
+            if cfg.busy_poll_us > 0 and controller_present and not answered.done():
+                self._busy_poll(answered, cfg.busy_poll_us)
             lockstep = link.last_actuator is None or link.last_actuator.lockstep
-            if lockstep and controller_present:
+            if lockstep and controller_present and not answered.done():
                 # a bare future and one timer per step: asyncio.wait_for would create a task each step
                 timer = loop.call_later(cfg.actuator_timeout_s, _expire, answered)
                 try:

@@ -60,6 +60,12 @@ def build_parser() -> argparse.ArgumentParser:
     plant.add_argument("--step-us", type=int, default=4000, help="lockstep step [µs] (default 4000 = 250 Hz)")
     plant.add_argument("--truth-log", type=Path, help="CSV of the ground-truth trajectory, written at exit")
     plant.add_argument("--summary-json", type=Path, help="JSON of the plant's counters, written at exit")
+    plant.add_argument(
+        "--busy-poll-us",
+        type=int,
+        default=0,
+        help="lockstep: poll the socket this long for the controller's answer before sleeping (default 0)",
+    )
     plant.add_argument("--cpu", type=int, help="pin the process to this CPU (see autopilot.runtime)")
     plant.add_argument(
         "--event-loop",
@@ -73,6 +79,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--log-dir", type=Path, help="folder for logs (default logs/run-<pid>)")
     run.add_argument(
         "--autopilot-arg", action="append", default=[], help="extra argument passed to autopilot"
+    )
+    run.add_argument(
+        "--cpu",
+        default="auto",
+        help="CPU for both processes: auto (one shared CPU in lockstep), none, or a number (default auto)",
     )
     demo = sub.add_parser("demo", help="the main job: fly a MAVSDK survey in SITL and print a summary")
     add_demo_arguments(demo)
@@ -93,6 +104,8 @@ def plant_config(args: argparse.Namespace) -> PlantConfig:
         raise CliError("--speed-factor must be >= 0")
     if args.step_us < 500 or args.step_us > 20000:
         raise CliError("--step-us must be in 500..20000")
+    if not 0 <= args.busy_poll_us <= 100_000:
+        raise CliError("--busy-poll-us must be in 0..100000")
     port = args.port if args.port is not None else 4560 + args.instance
     if not 0 <= port < 65536:
         raise CliError("--port out of range")
@@ -108,14 +121,20 @@ def plant_config(args: argparse.Namespace) -> PlantConfig:
         duration_s=args.duration,
         truth_log=args.truth_log,
         summary_json=args.summary_json,
+        busy_poll_us=args.busy_poll_us,
     )
 
 
 async def _run_both(args: argparse.Namespace) -> int:
     """Start plant then autopilot as child processes; stop both on Ctrl-C/SIGTERM or at the end."""
     log_dir: Path = args.log_dir or Path("logs") / f"run-{os.getpid()}"
+    try:
+        cpu = runtime.pair_cpu(args.cpu, lockstep=args.speed_factor == 0.0)
+    except ValueError as exc:
+        raise CliError(f"--cpu: {exc}") from None
     pair = await start_pair(
         log_dir,
+        cpu=cpu,
         frame=args.frame,
         vehicle=args.vehicle,
         instance=args.instance,

@@ -24,6 +24,7 @@ from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.mission import MissionAsync, MissionItem, MissionPlan
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
+from autopilot import runtime
 from sitl.runner import ProcessPair, start_pair
 
 SURVEY_ENU_M: tuple[tuple[float, float], ...] = (
@@ -151,8 +152,18 @@ async def fly_survey(api_port: int, out: Track) -> None:
 async def run_demo(args: argparse.Namespace) -> int:
     """Start the pair, fly, print the summary, stop the pair."""
     log_dir: Path = args.log_dir or Path("logs") / f"demo-{os.getpid()}"
+    try:
+        cpu = runtime.pair_cpu(args.cpu, lockstep=args.speed_factor == 0.0)
+    except ValueError as exc:
+        print(f"sitl demo: error: --cpu: {exc}", file=sys.stderr)
+        return 2
     pair: ProcessPair = await start_pair(
-        log_dir, frame=args.frame, seed=args.seed, speed_factor=args.speed_factor, quiet=not args.verbose
+        log_dir,
+        frame=args.frame,
+        seed=args.seed,
+        speed_factor=args.speed_factor,
+        quiet=not args.verbose,
+        cpu=cpu,
     )
     track = Track()
     try:
@@ -179,6 +190,11 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--frame", choices=["x", "+"], default="x")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--speed-factor", type=float, default=0.0, help="0 = lockstep as fast as possible")
+    ap.add_argument(
+        "--cpu",
+        default="auto",
+        help="CPU for plant and autopilot: auto (one shared CPU in lockstep), none, or a number",
+    )
     ap.add_argument("--log-dir", type=Path)
     ap.add_argument("-v", "--verbose", action="store_true", help="forward the processes' logs")
 

@@ -72,10 +72,16 @@ async def start_pair(
     autopilot_args: tuple[str, ...] = (),
     quiet: bool = False,
     ephemeral_links: bool = True,
+    cpu: int | None = None,
 ) -> ProcessPair:
-    """Start the plant on a free port, then the autopilot against it; return once both are up."""
+    """Start the plant on a free port, then the autopilot against it; return once both are up.
+
+    ``cpu``: pin both processes to this CPU (what a lockstep pair wants, see :mod:`autopilot.runtime`).
+    """
     log_dir.mkdir(parents=True, exist_ok=True)
     common = ["--frame", frame, *(["--vehicle", vehicle] if vehicle else []), "--instance", str(instance)]
+    if cpu is not None:
+        common += ["--cpu", str(cpu)]
     plant_cmd = [
         sys.executable,
         "-m",

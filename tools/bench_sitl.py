@@ -54,6 +54,8 @@ from pathlib import Path
 from types import FrameType
 from typing import IO, Any
 
+from autopilot import runtime
+
 REPO = Path(__file__).resolve().parent.parent
 TARGET_LOCKSTEP_X = 25.0  # simulated seconds per wall second
 TARGET_P99_US_250 = 300.0  # tick lateness p99 at 250 Hz in real time
@@ -249,9 +251,51 @@ def _read_json(path: Path, who: Child) -> dict[str, Any]:
     return data
 
 
-def run_pair(frame: str, duration_s: float, *, realtime: bool, rate_hz: int, workdir: Path) -> RunResult:
+@dataclass(frozen=True, slots=True)
+class Setup:
+    """How a lockstep pair is run: CPUs, event loop, busy polling (see ``autopilot.runtime``)."""
+
+    label: str
+    plant_cpu: int | None
+    autopilot_cpu: int | None
+    event_loop: str
+    busy_poll_us: int = 0
+
+    def args(self, who: str) -> list[str]:
+        """Command-line options of ``who`` ("plant" or "autopilot") for this setup."""
+        cpu = self.plant_cpu if who == "plant" else self.autopilot_cpu
+        out = ["--event-loop", self.event_loop, "--busy-poll-us", str(self.busy_poll_us)]
+        return out + (["--cpu", str(cpu)] if cpu is not None else [])
+
+
+def lockstep_setups() -> dict[str, Setup]:
+    """The lockstep setups the benchmark knows; ``one-cpu`` is what ``sitl run`` does by default."""
+    cpus = runtime.allowed_cpus()
+    one = runtime.lockstep_cpu()
+    other = next((c for c in reversed(cpus) if c != one), None)
+    setups = {
+        "one-cpu": Setup(f"one CPU ({one}), uvloop [sitl run default]", one, one, "uvloop"),
+        "one-cpu-asyncio": Setup(f"one CPU ({one}), asyncio loop", one, one, "asyncio"),
+        "unpinned": Setup("unpinned, uvloop", None, None, "uvloop"),
+    }
+    if other is not None:
+        setups["two-cpu-busy"] = Setup(
+            f"CPUs {other}/{one}, uvloop, busy-poll 2 ms", other, one, "uvloop", 2000
+        )
+    return setups
+
+
+def run_pair(
+    frame: str,
+    duration_s: float,
+    *,
+    realtime: bool,
+    rate_hz: int,
+    workdir: Path,
+    setup: Setup | None = None,
+) -> RunResult:
     """Start the plant, then the autopilot; wait for the autopilot's exit; return the measured figures."""
-    tag = f"{'rt' if realtime else 'ls'}-{rate_hz}-{duration_s:g}"
+    tag = f"{'rt' if realtime else 'ls'}-{rate_hz}-{duration_s:g}-{os.urandom(3).hex()}"
     log_dir = workdir / tag
     log_dir.mkdir(parents=True, exist_ok=True)
     plant_json = log_dir / "plant.json"
@@ -273,6 +317,7 @@ def run_pair(frame: str, duration_s: float, *, realtime: bool, rate_hz: int, wor
         f"{duration_s + PLANT_MARGIN_S:g}",
         "--summary-json",
         str(plant_json),
+        *(setup.args("plant") if setup is not None else []),
     ]
     flight_timeout_s = 30.0 + (1.5 * duration_s if realtime else 3.0 * duration_s)
     with children() as kids:
@@ -306,6 +351,7 @@ def run_pair(frame: str, duration_s: float, *, realtime: bool, rate_hz: int, wor
             f"{duration_s:g}",
             "--log-dir",
             str(log_dir),
+            *(setup.args("autopilot") if setup is not None else []),
         ]
         pids: dict[str, int] = {"plant": plant.pid}
 
@@ -393,7 +439,17 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--frame", choices=["x", "+"], default="x")
     ap.add_argument("--json", type=Path, help="also write the figures to this JSON file")
+    known = lockstep_setups()
+    ap.add_argument(
+        "--setups",
+        default=",".join(known),
+        help=f"comma-separated lockstep setups; the first is held to the target (default {','.join(known)})",
+    )
     args = ap.parse_args(argv)
+    chosen = [name.strip() for name in args.setups.split(",") if name.strip()]
+    unknown = [name for name in chosen if name not in known]
+    if unknown or not chosen:
+        ap.error(f"unknown setup(s) {', '.join(unknown) or '(none)'}; known: {', '.join(known)}")
     if not args.lockstep_seconds > 0 or not args.realtime_seconds > 0:
         ap.error("durations must be > 0")
     signal.signal(signal.SIGTERM, _on_sigterm)
@@ -409,9 +465,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with tempfile.TemporaryDirectory(prefix="bench_sitl-") as tmp:
             work = Path(tmp)
-            ls = [
-                run_pair(args.frame, d, realtime=False, rate_hz=250, workdir=work) for d in (short_s, long_s)
-            ]
+            by_setup = {
+                name: [
+                    run_pair(args.frame, d, realtime=False, rate_hz=250, workdir=work, setup=known[name])
+                    for d in (short_s, long_s)
+                ]
+                for name in chosen
+            }
             rt = [run_pair(args.frame, rt_s, realtime=True, rate_hz=r, workdir=work) for r in (250, 500)]
     except BenchError as exc:
         print(f"bench_sitl: {exc}", file=sys.stderr)
@@ -419,30 +479,41 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("bench_sitl: interrupted (children stopped)", file=sys.stderr)
         return 130
-    d_sim, d_wall = ls[1].sim_s - ls[0].sim_s, ls[1].wall_s - ls[0].wall_s
-    speed = d_sim / d_wall if d_wall > 0 else float("nan")
+    marginal: dict[str, tuple[float, float, float]] = {}
+    for name, (short, long) in by_setup.items():
+        d_sim, d_wall = long.sim_s - short.sim_s, long.wall_s - short.wall_s
+        marginal[name] = (d_sim, d_wall, d_sim / d_wall if d_wall > 0 else float("nan"))
+    head_name = chosen[0]
+    ls = by_setup[head_name]
+    d_sim, d_wall, speed = marginal[head_name]
     speed_ratio = speed / TARGET_LOCKSTEP_X
 
     print()
-    print("lockstep closed loop: plant speed factor 0, autopilot lockstep 250 Hz, estimator, noise")
-    head = f"{'run':24s} {'sim s':>8s} {'wall s':>8s} {'sim/wall':>9s} {'CPU plant':>10s} {'CPU ap':>8s}"
-    print(f"{head} {'alt m':>6s}")
-    for r in ls:
-        print(
-            f"{f'{r.duration_s:g} s':24s} {r.sim_s:8.3f} {r.wall_s:8.3f} {r.speed_x:8.2f}× "
-            f"{_cpus(r)} "
-            f"{r.final_alt_m:6.2f}"
-        )
+    print(
+        "lockstep closed loop: plant speed factor 0, autopilot lockstep 250 Hz, estimator, noise, flight log"
+    )
+    print(f"(marginal speed = Δsim / Δwall between the {short_s:g} s and {long_s:g} s runs of each setup)")
+    print(
+        f"{'setup':44s} {'sim/wall':>9s} {'wall µs/step':>13s} "
+        f"{'CPU plant':>10s} {'CPU ap':>8s} {'alt m':>6s}"
+    )
+    for name in chosen:
+        long = by_setup[name][1]
+        m_sim, m_wall, m_speed = marginal[name]
+        step_us = m_wall / m_sim * 4000.0 if m_sim > 0 else float("nan")
+        mark = "  ← held to the target" if name == head_name else ""
+        label = known[name].label
+        print(f"{label:44s} {m_speed:8.2f}× {step_us:13.0f} {_cpus(long)} {long.final_alt_m:6.2f}{mark}")
     verdict = "meets" if speed >= TARGET_LOCKSTEP_X else "MISSES"
     print(
-        f"{f'marginal ({ls[1].duration_s:g} − {ls[0].duration_s:g} s)':24s} {d_sim:8.3f} {d_wall:8.3f} "
-        f"{speed:8.2f}×   target ≥ {TARGET_LOCKSTEP_X:g}×   ratio {speed_ratio:.2f}  {verdict}"
+        f"target ≥ {TARGET_LOCKSTEP_X:g}× ({4000 / TARGET_LOCKSTEP_X:.0f} µs per 4 ms step): "
+        f"{speed:.2f}×, ratio {speed_ratio:.2f}  {verdict}"
     )
     per_step = _per_step_us(ls[1])
     print(
-        f"per 4 ms step ({ls[1].duration_s:g} s run): wall {per_step['wall']:.0f} µs, CPU plant "
-        f"{per_step['plant_cpu']:.0f} + autopilot {per_step['autopilot_cpu']:.0f} µs; "
-        f"{TARGET_LOCKSTEP_X:g}× needs ≤ {4000 / TARGET_LOCKSTEP_X:.0f} µs wall per step"
+        f"per 4 ms step ({known[head_name].label}, {ls[1].duration_s:g} s run): "
+        f"wall {per_step['wall']:.0f} µs, CPU plant {per_step['plant_cpu']:.0f} "
+        f"+ autopilot {per_step['autopilot_cpu']:.0f} µs"
     )
     print()
     print(f"real time: plant speed factor 1, autopilot wall clock (timerfd), hover {rt_s:g} s")
@@ -475,6 +546,15 @@ def main(argv: list[str] | None = None) -> int:
             "cpus": os.cpu_count(),
             "frame": args.frame,
             "lockstep": {
+                "setup": head_name,
+                "setups": {
+                    name: {
+                        "label": known[name].label,
+                        "runs": [asdict(r) | {"speed_x": r.speed_x} for r in by_setup[name]],
+                        "marginal_speed_x": marginal[name][2],
+                    }
+                    for name in chosen
+                },
                 "runs": [asdict(r) | {"speed_x": r.speed_x} for r in ls],
                 "marginal_sim_s": d_sim,
                 "marginal_wall_s": d_wall,

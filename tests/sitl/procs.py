@@ -20,6 +20,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+from autopilot import runtime
+
 PYTHON = sys.executable
 REPO = Path(__file__).resolve().parents[2]
 
@@ -96,9 +98,15 @@ def spawn(args: list[str], name: str) -> Proc:
     return proc
 
 
-def start_plant(out_dir: Path, *extra: str, frame: str = "x") -> tuple[Proc, int]:
+# Plant and autopilot share one CPU, as `sitl run` does in lockstep (autopilot.runtime explains why);
+# the test process, MAVSDK and MAVProxy keep the other CPUs.
+PAIR_CPU = runtime.lockstep_cpu()
+
+
+def start_plant(out_dir: Path, *extra: str, frame: str = "x", cpu: int | None = PAIR_CPU) -> tuple[Proc, int]:
     """Plant on an ephemeral port with truth log and summary in ``out_dir``; returns (process, port)."""
     out_dir.mkdir(parents=True, exist_ok=True)
+    pin = ("--cpu", str(cpu)) if cpu is not None else ()
     proc = spawn(
         [
             "-m",
@@ -112,6 +120,7 @@ def start_plant(out_dir: Path, *extra: str, frame: str = "x") -> tuple[Proc, int
             str(out_dir / "truth.csv"),
             "--summary-json",
             str(out_dir / "plant.json"),
+            *pin,
             *extra,
         ],
         "plant",
@@ -120,8 +129,11 @@ def start_plant(out_dir: Path, *extra: str, frame: str = "x") -> tuple[Proc, int
     return proc, int(line.rsplit(":", 1)[1])
 
 
-def start_autopilot(port: int, out_dir: Path, *extra: str, frame: str = "x") -> Proc:
+def start_autopilot(
+    port: int, out_dir: Path, *extra: str, frame: str = "x", cpu: int | None = PAIR_CPU
+) -> Proc:
     """Autopilot talking to the plant at ``port``, logging into ``out_dir``."""
+    pin = ("--cpu", str(cpu)) if cpu is not None else ()
     return spawn(
         [
             "-m",
@@ -132,6 +144,7 @@ def start_autopilot(port: int, out_dir: Path, *extra: str, frame: str = "x") -> 
             f"127.0.0.1:{port}",
             "--log-dir",
             str(out_dir),
+            *pin,
             *extra,
         ],
         "autopilot",
