@@ -19,6 +19,11 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.mavlink.codec import MavlinkCodec, MAVLinkMessage
 from autopilot.mavlink.frames import ned_to_enu, q_ned_frd_to_enu_flu, yaw_ned_to_enu
+from autopilot.mavlink.protocol_version import (
+    MAVLINK_MSG_ID_PROTOCOL_VERSION,
+    protocol_version_message,
+    register,
+)
 from autopilot.mavlink.px4_modes import mode_from_px4, px4_mode_name
 from autopilot.mavlink.service import Address, Outgoing
 from autopilot.mavlink.telemetry import (
@@ -32,6 +37,7 @@ from autopilot.messages import VehicleState
 from autopilot.nav.navigator import FlightMode, Navigator, OffboardTarget, Outcome, Result
 
 m2 = mavlink2
+register()  # PROTOCOL_VERSION (id 300), absent from pymavlink 2.4.50's dialects, for encode and decode
 _DEDUPE_S = 1.5
 _FORCE_MAGIC = 21196
 _GLOBAL_FRAMES_AMSL = {m2.MAV_FRAME_GLOBAL, m2.MAV_FRAME_GLOBAL_INT}
@@ -318,9 +324,13 @@ class VehicleService:
                 return self._refuse(msg, sender, "No home position yet", m2.MAV_RESULT_TEMPORARILY_REJECTED)
             return [self._ack(msg, m2.MAV_RESULT_ACCEPTED, sender), Outgoing(home, sender)]
         if cmd == m2.MAV_CMD_REQUEST_PROTOCOL_VERSION:
-            # pymavlink 2.4.50's dialects have no PROTOCOL_VERSION (id 300) to send; MAVLink 2 is evident
-            # from every frame we send
-            return self._refuse(msg, sender, "PROTOCOL_VERSION is not available", m2.MAV_RESULT_UNSUPPORTED)
+            # param1 = 1: "request the supported protocol versions" (the only value MAVLink defines)
+            if p1 != 1.0:
+                return self._refuse(msg, sender, f"Protocol version: param1 must be 1, got {p1}")
+            return [
+                self._ack(msg, m2.MAV_RESULT_ACCEPTED, sender),
+                Outgoing(protocol_version_message(), sender),
+            ]
         return [self._ack(msg, m2.MAV_RESULT_UNSUPPORTED, sender)]
 
     def _home_amsl(self) -> float | None:
@@ -431,6 +441,8 @@ class VehicleService:
         mid = int(msg_id)
         if mid == m2.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             reply: MAVLinkMessage | None = self.autopilot_version()
+        elif mid == MAVLINK_MSG_ID_PROTOCOL_VERSION:
+            reply = protocol_version_message()
         elif mid == m2.MAVLINK_MSG_ID_HEARTBEAT:
             reply = heartbeat(self._codec, self._snapshot())
         elif mid == m2.MAVLINK_MSG_ID_MISSION_CURRENT and self._mission_current is not None:
