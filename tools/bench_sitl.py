@@ -1,6 +1,7 @@
 """Benchmark of the two-process SITL: lockstep closed-loop speed and real-time loop health.
 
-Run: ``python tools/bench_sitl.py [--lockstep-seconds S] [--realtime-seconds D] [--frame x|+] [--json FILE]``
+Run: ``python tools/bench_sitl.py [--lockstep-seconds S] [--realtime-seconds D] [--frame x|+]
+[--setups one-cpu,one-cpu-asyncio,unpinned,two-cpu-busy] [--json FILE]``
 
 Both figures come from real runs of the two console programs, ``python -m sitl.cli plant`` and
 ``python -m autopilot.cli``, talking UDP on 127.0.0.1, printed side by side with their targets.
@@ -16,6 +17,13 @@ autopilot's summary.json (first to last HIL_SENSOR). Two runs are made, a short 
 S < 30) and a long one (S s); the reported speed is the *marginal* one,
 ``(sim_long − sim_short) / (wall_long − wall_short)``, which also cancels whatever constant remains in
 the window (UDP handshake, estimator start, first-call warm-up). Each single run's own ratio is shown too.
+
+**Setups.** The lockstep figure is measured for several ways of running the same pair, side by side
+(``--setups``; the first is the one held to the target): ``one-cpu`` both processes pinned to one CPU
+with the uvloop event loop, what ``sitl run`` does by default in lockstep; ``one-cpu-asyncio`` the same
+on plain asyncio's loop; ``unpinned`` left to the scheduler (cross-core wake-ups); ``two-cpu-busy``
+one CPU each with ``--busy-poll-us 2000`` (each process polls its socket instead of sleeping, so no
+wake-up latency, at the price of two busy cores). ``autopilot.runtime`` explains the choice.
 
 **Real time** (plant ``--speed-factor 1`` with ``--step-us`` = one control period; autopilot
 ``--clock wall --rate R`` for D simulated ≈ wall seconds, hovering at 10 m): tick lateness p50/p99/max and
