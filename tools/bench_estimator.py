@@ -32,9 +32,11 @@ import gc
 import json
 import math
 import os
+import pickle
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -192,18 +194,18 @@ def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
-def run_here(seconds: float, repeat: int, seed: int) -> list[dict[str, Any]]:
-    """Fly once, measure ``repeat`` times with this interpreter's estimator; the raw runs."""
-    steps = flight(seconds, seed)
+def run_here(steps: list[Step], repeat: int) -> list[dict[str, Any]]:
+    """Measure ``repeat`` passes over the flight with this interpreter's estimator; the raw runs."""
     measure(steps[: len(steps) // 4])  # warm-up: imports, caches, first-call paths
     return [measure(steps) for _ in range(repeat)]
 
 
-def run_baseline(path: Path, seconds: float, seed: int) -> dict[str, Any]:
-    """One measurement in a child process whose ``autopilot``/``sitl`` come from ``path``."""
+def run_baseline(path: Path, flight_file: Path) -> dict[str, Any]:
+    """One measurement of the pickled flight in a child process whose ``autopilot`` comes from
+    ``path`` (the flight's samples are this process's, so both estimators see the same inputs)."""
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(path.resolve()), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
-    args = ["--seconds", str(seconds), "--repeat", "1", "--seed", str(seed), "--json"]
+    args = ["--flight", str(flight_file), "--repeat", "1", "--json"]
     out = subprocess.run(
         [sys.executable, str(Path(__file__).resolve()), *args],
         env=env,
@@ -253,23 +255,33 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=3, help="timed passes over the flight (default 3)")
     ap.add_argument("--seed", type=int, default=1, help="sensor noise seed (default 1)")
     ap.add_argument("--baseline", type=Path, help="checkout whose estimator to measure as 'before'")
-    ap.add_argument("--json", action="store_true", help="print this checkout's figures as JSON only")
+    ap.add_argument("--json", action="store_true", help="print the raw runs as JSON only")
+    ap.add_argument("--flight", type=Path, help=argparse.SUPPRESS)  # pickled steps (baseline child)
     args = ap.parse_args(argv)
     if args.seconds < 20.0:
         ap.error("--seconds must be at least 20 (the flight has to leave the hover)")
     repeat = max(1, args.repeat)
+    if args.flight is not None:
+        with args.flight.open("rb") as f:
+            steps: list[Step] = pickle.load(f)  # written by the parent process
+    else:
+        steps = flight(args.seconds, args.seed)
     if args.json:
-        json.dump(run_here(args.seconds, repeat, args.seed), sys.stdout)
+        json.dump(run_here(steps, repeat), sys.stdout)
         return 0
     if args.baseline is None:
-        columns = [("this", summarise(run_here(args.seconds, repeat, args.seed)))]
+        columns = [("this", summarise(run_here(steps, repeat)))]
     else:
         # interleaved, one pass each per round, so that a change in machine load hits both alike
         before: list[dict[str, Any]] = []
         after: list[dict[str, Any]] = []
-        for _ in range(repeat):
-            before.append(run_baseline(args.baseline, args.seconds, args.seed))
-            after += run_here(args.seconds, 1, args.seed)
+        with tempfile.TemporaryDirectory() as tmp:
+            flight_file = Path(tmp) / "flight.pickle"
+            with flight_file.open("wb") as f:
+                pickle.dump(steps, f)
+            for _ in range(repeat):
+                before.append(run_baseline(args.baseline, flight_file))
+                after += run_here(steps, 1)
         columns = [("before", summarise(before)), ("after", summarise(after))]
     first = columns[-1][1]
     print(

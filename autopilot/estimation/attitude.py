@@ -48,7 +48,7 @@ import numpy as np
 from filterpy.kalman import KalmanFilter
 
 from autopilot.estimation._kalman import FloatArray, UpdateResult, gated_update, small_inv
-from autopilot.estimation.config import EstimatorConfig
+from autopilot.estimation.config import EstimatorConfig, filter_update_due_s
 from autopilot.rotation import (
     QUAT_IDENTITY,
     Mat3,
@@ -57,7 +57,6 @@ from autopilot.rotation import (
     cross,
     mat_mul,
     matrix_to_quat,
-    quat_conjugate,
     quat_multiply,
     quat_normalize,
     quat_rotate,
@@ -143,12 +142,14 @@ class AttitudeMekf:
         "_R3",
         "_bias",
         "_cfg",
+        "_due_s",
         "_kf",
         "_pending_s",
         "_q",
         "_q_start",
         "_q_t_s",
         "_rate",
+        "_w2",
         "_z3",
         "initialised",
     )
@@ -164,10 +165,12 @@ class AttitudeMekf:
         self._H1: FloatArray = np.zeros((1, 6))
         self._R3: FloatArray = np.zeros((3, 3))
         self._z3: FloatArray = np.zeros((3, 1))
+        self._w2: FloatArray = np.zeros((2, 1))
         self._q_t_s = -1.0
         self._q: Quat = QUAT_IDENTITY
         self._q_start: Quat = QUAT_IDENTITY
         self._pending_s = 0.0
+        self._due_s = filter_update_due_s(config)
         self._bias: Vec3 = _ZERO3
         self._rate: Vec3 = _ZERO3
         self.initialised = False
@@ -291,12 +294,15 @@ class AttitudeMekf:
 
     # --- propagation ------------------------------------------------------------------------------------
 
-    def propagate(self, gyro_flu_rad_s: Vec3, dt_s: float) -> None:
+    def propagate(self, gyro_flu_rad_s: Vec3, dt_s: float) -> bool:
         """Integrate one gyro sample [rad/s, FLU] over ``dt_s`` [s] into the nominal attitude.
 
         Plain float arithmetic, every IMU sample; the covariance waits for :meth:`flush`. The
         quaternion is renormalised there (a product of unit quaternions drifts from unit norm only
         by rounding, ~1e-16 per sample).
+
+        Returns:
+            True when ``filter_update_interval_us`` of gyro time is pending: time to :meth:`flush`.
         """
         bx, by, bz = self._bias
         wx, wy, wz = gyro_flu_rad_s[0] - bx, gyro_flu_rad_s[1] - by, gyro_flu_rad_s[2] - bz
@@ -318,6 +324,7 @@ class AttitudeMekf:
             qw * dz + qx * dy - qy * dx + qz * dw,
         )
         self._pending_s += dt_s
+        return self._pending_s >= self._due_s
 
     def _set_noise(self, t_s: float) -> None:
         c = self._cfg
@@ -334,13 +341,18 @@ class AttitudeMekf:
             return
         qw, qx, qy, qz = self._q
         n = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-        q = (qw * n, qx * n, qy * n, qz * n)
-        dq = quat_multiply(quat_conjugate(self._q_start), q)
-        self._set_q(q)
-        if dq[0] < 0.0:
-            dq = (-dq[0], -dq[1], -dq[2], -dq[3])
-        r = quat_to_matrix(dq)
-        hx, hy, hz = t_s * dq[1], t_s * dq[2], t_s * dq[3]  # ½ T Δθ, with Δθ ≈ 2 vec(Δq)
+        qw, qx, qy, qz = qw * n, qx * n, qy * n, qz * n
+        sw, sx, sy, sz = self._q_start
+        # Δq = q_start⁻¹ ⊗ q, sign chosen so that w ≥ 0 (the short way round)
+        dw = sw * qw + sx * qx + sy * qy + sz * qz
+        dx = sw * qx - sx * qw - sy * qz + sz * qy
+        dy = sw * qy + sx * qz - sy * qw - sz * qx
+        dz = sw * qz - sx * qy + sy * qx - sz * qw
+        if dw < 0.0:
+            dw, dx, dy, dz = -dw, -dx, -dy, -dz
+        self._set_q((qw, qx, qy, qz))
+        r = quat_to_matrix((dw, dx, dy, dz))
+        hx, hy, hz = t_s * dx, t_s * dy, t_s * dz  # ½ T Δθ, with Δθ ≈ 2 vec(Δq)
         F = self._F
         # Φ_θθ = ΔRᵀ
         F[0, 0], F[0, 1], F[0, 2] = r[0], r[3], r[6]
@@ -367,12 +379,10 @@ class AttitudeMekf:
         n = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
         self._set_q((w * n, x * n, y * n, z * n))
         lim = self._cfg.gyro_bias_limit_rad_s
-        b = self._bias
-        self._bias = (
-            min(lim, max(-lim, b[0] + dx[3])),
-            min(lim, max(-lim, b[1] + dx[4])),
-            min(lim, max(-lim, b[2] + dx[5])),
-        )
+        b0, b1, b2 = self._bias[0] + dx[3], self._bias[1] + dx[4], self._bias[2] + dx[5]
+        if not (-lim <= b0 <= lim and -lim <= b1 <= lim and -lim <= b2 <= lim):
+            b0, b1, b2 = min(lim, max(-lim, b0)), min(lim, max(-lim, b1)), min(lim, max(-lim, b2))
+        self._bias = (b0, b1, b2)
 
     def _inject_filter_state(self) -> None:
         """Inject the filterpy filter's ``x`` after an update and zero it again."""
@@ -456,13 +466,18 @@ class AttitudeMekf:
         ratio = abs(y) / math.sqrt(s_var)
         if not ratio <= gate_sigma:
             return UpdateResult(False, (y,), ratio)
-        k = (cv / s_var).tolist()  # the optimal gain, then its projection on world vertical
+        inv_s = 1.0 / s_var
+        k = (cv * inv_s).tolist()  # the optimal gain, then its projection on world vertical
         u0, u1, u2 = self._up_in_body()
         ka = u0 * k[0] + u1 * k[1] + u2 * k[2]
         kb = u0 * k[3] + u1 * k[4] + u2 * k[5]
         gain = [u0 * ka, u1 * ka, u2 * ka, u0 * kb, u1 * kb, u2 * kb]
-        d = np.array(gain) - cv / s_var
-        kf.P = (P - np.outer(cv, cv) / s_var) + s_var * np.outer(d, d)
+        d = [gi - ki for gi, ki in zip(gain, k, strict=True)]
+        # P − c cᵀ/s + s d dᵀ as one product: Mᵀ W M with M = [c; d], W = diag(−1/s, s)
+        M = np.array([cv.tolist(), d])
+        W = self._w2
+        W[0, 0], W[1, 0] = -inv_s, s_var
+        kf.P = P + M.T @ (W * M)
         self._inject([g * y for g in gain])
         return UpdateResult(True, (y,), ratio)
 

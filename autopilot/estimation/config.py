@@ -209,3 +209,9 @@ class EstimatorConfig:
                 raise ValueError(f"EstimatorConfig.{name} must be >= 0, got {value}")
         if not self.tilt_aid_max_span_s >= self.tilt_aid_window_s:
             raise ValueError("EstimatorConfig.tilt_aid_max_span_s must be >= tilt_aid_window_s")
+
+
+def filter_update_due_s(config: EstimatorConfig) -> float:
+    """IMU time [s] after which a filter update is due: ``filter_update_interval_us`` less half a
+    microsecond, since the filters sum their ``dt`` in seconds and the sum carries rounding."""
+    return config.filter_update_interval_us * 1e-6 - 0.5e-6

@@ -26,7 +26,8 @@ Wiring (each arrow is a filterpy predict or update):
   the origin (:func:`autopilot.environment.earth_field_enu_gauss`), the same model the plant uses.
 * Barometer: ``isa_altitude_m(p) − origin altitude``, averaged over ``baro_fusion_interval_us``,
   fused as ``p_z + b_baro``.
-* GPS: geodetic → local ENU (``pymap3d.geodetic2enu``) about the origin; position and velocity
+* GPS: geodetic → local ENU about the origin (:class:`~autopilot.estimation._enu.LocalEnu`, the
+  steps of ``pymap3d.geodetic2enu`` in scalar arithmetic); position and velocity
   updates of the position KF; and every ``tilt_aid_window_s`` the IMU-vs-GPS delta-velocity residual
   as a tilt measurement of the MEKF (what makes tilt observable while manoeuvring).
 
@@ -44,10 +45,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
-import pymap3d
-
 from autopilot.airframe import STANDARD_GRAVITY_M_S2
 from autopilot.environment import earth_field_enu_gauss, isa_altitude_m
+from autopilot.estimation._enu import LocalEnu
 from autopilot.estimation._history import Integrals
 from autopilot.estimation._kalman import UpdateResult
 from autopilot.estimation.attitude import AttitudeMekf, align_triad
@@ -130,7 +130,7 @@ class Estimator:
         "_baro_sum_m",
         "_book",
         "_cfg",
-        "_filter_due_s",
+        "_enu",
         "_gps_last_valid_us",
         "_gps_pos_reject_since_us",
         "_gps_vel_reject_since_us",
@@ -153,10 +153,8 @@ class Estimator:
         self._cfg = config or EstimatorConfig()
         self._att = AttitudeMekf(self._cfg)
         self._pos = PositionKf(self._cfg)
-        # a filter update is due once this much IMU time has been integrated since the last one; half a
-        # microsecond below the interval, since the sum of dt's in seconds carries rounding
-        self._filter_due_s = self._cfg.filter_update_interval_us * 1e-6 - 0.5e-6
         self._origin: tuple[float, float, float] | None = None
+        self._enu: LocalEnu | None = None
         self._origin_explicit = False
         self._mag_ref_enu_gauss: Vec3 = _ZERO3
         self._mag_ref_heading_rad = 0.0
@@ -227,6 +225,7 @@ class Estimator:
         if self._origin is not None and self._pos.initialised:
             self._pos.reset()
         self._origin = (lat_deg, lon_deg, alt_amsl_m)
+        self._enu = LocalEnu(lat_deg, lon_deg, alt_amsl_m)
         old_heading = self._mag_ref_heading_rad
         self._set_mag_reference(lat_deg, lon_deg, alt_amsl_m)
         if self._att.initialised:
@@ -246,6 +245,7 @@ class Estimator:
         self._pos.reset()
         self._clear()
         self._origin = None
+        self._enu = None
         cfg = self._cfg
         self._set_mag_reference(cfg.mag_reference_lat_deg, cfg.mag_reference_lon_deg, cfg.mag_reference_alt_m)
         if origin is not None:
@@ -310,7 +310,15 @@ class Estimator:
         the gravity-direction update.
         """
         accel, gyro = sample.accel_flu_m_s2, sample.gyro_flu_rad_s
-        if not (_finite3(accel) and _finite3(gyro)):
+        isfinite = math.isfinite
+        if not (
+            isfinite(accel[0])
+            and isfinite(accel[1])
+            and isfinite(accel[2])
+            and isfinite(gyro[0])
+            and isfinite(gyro[1])
+            and isfinite(gyro[2])
+        ):
             self._book.imu_invalid += 1
             return
         t_us = sample.timestamp_us
@@ -327,14 +335,11 @@ class Estimator:
             return
         cfg = self._cfg
         dt_s = min((t_us - t_prev) * 1e-6, cfg.imu_dt_max_s)
-        att.propagate(gyro, dt_s)
-        due_s = self._filter_due_s
+        att_due = att.propagate(gyro, dt_s)
         pos = self._pos
-        if pos.initialised:
-            pos.propagate(t_us, accel, att.q_enu_flu, dt_s)
-            if pos.pending_s >= due_s:
-                pos.flush()
-        if att.pending_s >= due_s:
+        if pos.initialised and pos.propagate(t_us, accel, att.q_enu_flu, dt_s):
+            pos.flush()
+        if att_due:
             att.flush()
         last = self._last_accel_fusion_us
         if last is None or t_us - last >= cfg.accel_fusion_interval_us:
@@ -480,12 +485,10 @@ class Estimator:
             return
         if self._origin is None:
             self._apply_origin(sample.lat_deg, sample.lon_deg, sample.alt_amsl_m)
-        origin = self._origin
+        origin, enu = self._origin, self._enu
         assert origin is not None
-        e, n, u = pymap3d.geodetic2enu(
-            sample.lat_deg, sample.lon_deg, sample.alt_amsl_m, origin[0], origin[1], origin[2]
-        )
-        gps_pos_enu: Vec3 = (float(e), float(n), float(u))
+        assert enu is not None
+        gps_pos_enu = enu.enu(sample.lat_deg, sample.lon_deg, sample.alt_amsl_m)
         gps_vel_enu = sample.vel_enu_m_s
         std_h = max(sample.eph_m, cfg.gps_eph_floor_m)
         std_v = max(sample.epv_m, cfg.gps_epv_floor_m)

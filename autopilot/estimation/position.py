@@ -20,8 +20,10 @@ its down-sampled filter (``EKF2_PREDICT_US``):
   ``(−P_z, −V_z)`` in its ``b_az`` column, ``V_z = Σ ẑ_b dt``, ``P_z = Σ ẑ_b (½dt² + dt (T − t_k))``;
   ``B u = (Δp_u, Δv_u)`` the accumulated input. ``Δp_u``, ``Δv_u`` are taken from the output's own
   increments, so the state filterpy predicts *is* the per-sample output (to rounding) and the output
-  does not jump at a filter update. ``V_z`` is accumulated exactly; ``P_z`` is taken as ``½ T V_z``
-  (exact for a constant body z; it only enters the covariance coupling of ``b_az``). Process noise
+  does not jump at a filter update. ``V_z`` and ``P_z`` only enter the covariance coupling of
+  ``b_az``; they are taken from body z at the start and the end of the interval, ``V_z = T z̄``,
+  ``P_z = ½ T² z̄`` with ``z̄`` their mean (exact for a constant body z, off by a fraction ~(ωT)² of
+  that coupling while turning at ω), so that the hot path does not carry them. Process noise
   over ``T``: white acceleration ``q [T³/3, T²/2; T²/2, T]``, exactly the composition of the
   per-sample terms, and the two bias random walks ``σ² T`` (their leak into p/v within one interval,
   of order ``σ² T²``, is left out).
@@ -44,8 +46,8 @@ from filterpy.kalman import KalmanFilter
 from autopilot.airframe import STANDARD_GRAVITY_M_S2
 from autopilot.estimation._history import DeltaVelocityHistory
 from autopilot.estimation._kalman import FloatArray, UpdateResult, gated_update, innovation_ratio, small_inv
-from autopilot.estimation.config import EstimatorConfig
-from autopilot.rotation import Quat, Vec3
+from autopilot.estimation.config import EstimatorConfig, filter_update_due_s
+from autopilot.rotation import QUAT_IDENTITY, Quat, Vec3
 
 _N = 8
 _IB = 6  # index of b_az
@@ -77,19 +79,21 @@ class PositionKf:
         "_b_az",
         "_cfg",
         "_df",
+        "_due_s",
         "_kf",
         "_p",
         "_p_f",
         "_pending_s",
         "_q_cache",
+        "_q_last",
         "_q_t_s",
         "_t_us",
         "_u",
         "_v",
         "_v_f",
-        "_vz",
         "_z_baro",
         "_z_gps",
+        "_z_start",
         "history",
         "initialised",
     )
@@ -121,6 +125,9 @@ class PositionKf:
         self._q_t_s = -1.0
         self.history = DeltaVelocityHistory(round(config.gps_latency_max_s * 1e6))
         self._t_us = 0
+        self._due_s = filter_update_due_s(config)
+        self._q_last: Quat = QUAT_IDENTITY
+        self._z_start: Vec3 | None = None
         self.initialised = False
         self._load()
 
@@ -133,7 +140,7 @@ class PositionKf:
         self._v = self._v_f = (x[3], x[4], x[5])
         self._b_az = x[_IB]
         self._pending_s = 0.0
-        self._vz = self._df = _ZERO3
+        self._df = _ZERO3
 
     def _std(self, start: int) -> Vec3:
         d = np.sqrt(np.diag(self._kf.P)[start : start + 3]).tolist()
@@ -177,6 +184,7 @@ class PositionKf:
         self._kf.x = np.zeros((_N, 1))
         self._kf.P = np.eye(_N)
         self.initialised = False
+        self._z_start = None
         self._load()
 
     def initialise(
@@ -206,6 +214,7 @@ class PositionKf:
         )
         self.initialised = True
         self._t_us = t_us
+        self._z_start = None
         self.history.clear(t_us)
         self._load()
 
@@ -238,32 +247,35 @@ class PositionKf:
 
     # --- propagation ------------------------------------------------------------------------------------
 
-    def propagate(self, t_us: int, accel_flu_m_s2: Vec3, q_enu_flu: Quat, dt_s: float) -> None:
-        """Step the output over one IMU sample: specific force [m/s², FLU] rotated to ENU with the
-        attitude ``q_enu_flu`` (body FLU → world ENU), minus gravity and the body-z bias, over
-        ``dt_s`` [s] ending at ``t_us`` [µs]. Plain floats; filterpy waits for :meth:`flush`."""
+    def propagate(self, t_us: int, accel_flu_m_s2: Vec3, q_enu_flu: Quat, dt_s: float) -> bool:
+        """Step the output over one IMU sample: specific force [m/s², FLU] less the body-z bias,
+        rotated to ENU with the attitude ``q_enu_flu`` (body FLU → world ENU), minus gravity, over
+        ``dt_s`` [s] ending at ``t_us`` [µs]. Plain floats; filterpy waits for :meth:`flush`.
+
+        Returns:
+            True when ``filter_update_interval_us`` of IMU time is pending: time to :meth:`flush`.
+        """
         qw, qx, qy, qz = q_enu_flu
         ax, ay, az = accel_flu_m_s2
-        # u = R̂ f − g ẑ with the rotation written out; ẑ_b = R̂ ẑ (third column of R̂)
+        az -= self._b_az
+        # u = R̂ f_c − g ẑ with the rotation written out: t = 2 q_v × f_c, R̂ f_c = f_c + w t + q_v × t
         tx = 2.0 * (qy * az - qz * ay)
         ty = 2.0 * (qz * ax - qx * az)
         tz = 2.0 * (qx * ay - qy * ax)
-        zx, zy, zz = 2.0 * (qx * qz + qw * qy), 2.0 * (qy * qz - qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy)
-        b = self._b_az
-        ex = ax + qw * tx + (qy * tz - qz * ty) - zx * b
-        ey = ay + qw * ty + (qz * tx - qx * tz) - zy * b
-        ez = az + qw * tz + (qx * ty - qy * tx) - _G - zz * b
+        ex = ax + qw * tx + (qy * tz - qz * ty)
+        ey = ay + qw * ty + (qz * tx - qx * tz)
+        ez = az + qw * tz + (qx * ty - qy * tx) - _G
         h = 0.5 * dt_s * dt_s
         px, py, pz = self._p
         vx, vy, vz = self._v
         self._p = (px + vx * dt_s + h * ex, py + vy * dt_s + h * ey, pz + vz * dt_s + h * ez)
         self._v = (vx + ex * dt_s, vy + ey * dt_s, vz + ez * dt_s)
-        sx, sy, sz = self._vz
-        self._vz = (sx + zx * dt_s, sy + zy * dt_s, sz + zz * dt_s)
         fx, fy, fz = self._df
         self._df = (fx + ax * dt_s, fy + ay * dt_s, fz + az * dt_s)
-        self._pending_s += dt_s
+        self._q_last = q_enu_flu
         self._t_us = t_us
+        self._pending_s += dt_s
+        return self._pending_s >= self._due_s
 
     def _set_interval(self, t_s: float) -> None:
         """``F``'s p/v block and ``Q`` for an interval of ``t_s`` [s]; the few interval lengths that
@@ -300,12 +312,16 @@ class PositionKf:
         vx, vy, vz = self._v
         pfx, pfy, pfz = self._p_f
         vfx, vfy, vfz = self._v_f
-        sx, sy, sz = self._vz
+        qw, qx, qy, qz = self._q_last
+        z_end = (2.0 * (qx * qz + qw * qy), 2.0 * (qy * qz - qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy))
+        z0 = self._z_start or z_end
+        self._z_start = z_end
         half_t = 0.5 * t_s
+        sx, sy, sz = half_t * (z0[0] + z_end[0]), half_t * (z0[1] + z_end[1]), half_t * (z0[2] + z_end[2])
         F, u = self._F, self._u
         F[0, _IB], F[1, _IB], F[2, _IB] = -half_t * sx, -half_t * sy, -half_t * sz
         F[3, _IB], F[4, _IB], F[5, _IB] = -sx, -sy, -sz
-        dvx, dvy, dvz = vx - vfx, vy - vfy, vz - vfz  # Σ (u − ẑ_b b_az) dt
+        dvx, dvy, dvz = vx - vfx, vy - vfy, vz - vfz  # Σ (u − ẑ_b b_az) dt, exact
         # B u = (Δp_u, Δv_u) such that F x_f + B u is the output (p, v)
         u[0, 0] = px - pfx - vfx * t_s + half_t * sx * b
         u[1, 0] = py - pfy - vfy * t_s + half_t * sy * b
@@ -314,8 +330,7 @@ class PositionKf:
         u[4, 0] = dvy + sy * b
         u[5, 0] = dvz + sz * b
         self._kf.predict(u=u, B=self._B, F=F, Q=self._Q)
-        fx, fy, fz = self._df
-        self.history.add(self._t_us, (dvx, dvy, dvz), (fx, fy, fz - b * t_s))
+        self.history.add(self._t_us, (dvx, dvy, dvz), self._df)
         self._load()
 
     # --- measurement updates ------------------------------------------------------------------------------
