@@ -27,7 +27,7 @@ class EstimatorConfig:
             every fusion, so updates always see the covariance of their own time. Between those, the
             covariance lags the output by less than this interval (only ``status()`` shows it). The
             default equals the fusion intervals below, so in steady flight each filter predicts once
-            per fusion; at 250 Hz IMU it spans 5 samples.
+            per fusion interval (10 IMU samples at 250 Hz), right before its updates.
         accel_fusion_interval_us: period of the accelerometer gravity-direction update [µs]; the
             latest sample is fused, the ones in between only propagate.
         mag_fusion_interval_us: period of the magnetometer heading update [µs] (latest sample fused).
@@ -39,11 +39,13 @@ class EstimatorConfig:
         gyro_bias_limit_rad_s: the bias estimate is clipped to ±this per axis [rad/s].
         accel_dir_noise_rad: 1σ of the specific-force direction as a measurement of "up" per fused
             sample while GPS shows the vehicle is not accelerating [rad] (covers sensor noise,
-            vibration and hover wobble; the sensor alone is ≈ 0.003 rad).
+            vibration and hover wobble; the sensor alone is ≈ 0.003 rad). The three gravity-update σ
+            figures scale with the square root of ``accel_fusion_interval_us``, which keeps the
+            information per second: 0.0212 rad at 25 Hz is the former tuning of 0.03 rad at 50 Hz.
         accel_dir_noise_unaided_rad: the same without a recent GPS acceleration [rad]. Far larger on
             purpose: a multirotor's accelerometer points along its thrust, not gravity, whenever it
             accelerates, and ``||f| − g|`` hardly shows a banked turn, so without GPS the
-            accelerometer may only trim slow gyro drift (0.3 rad at 50 Hz ≈ 0.04 rad per second).
+            accelerometer may only trim slow gyro drift (0.212 rad at 25 Hz ≈ 0.04 rad per second).
         accel_manoeuvre_noise_gain: extra direction σ per unit of manoeuvre ratio ``e/g`` [rad/rad],
             where ``e`` [m/s²] is the estimated non-gravitational acceleration (see ``accel_gate_m_s2``).
         accel_gate_m_s2: no gravity update while the manoeuvre estimate ``e = max(||f| − g|, |a_gps,h|)``
@@ -106,17 +108,17 @@ class EstimatorConfig:
 
     # timing
     imu_dt_max_s: float = 0.02
-    filter_update_interval_us: int = 20_000
-    accel_fusion_interval_us: int = 20_000
-    mag_fusion_interval_us: int = 20_000
-    baro_fusion_interval_us: int = 20_000
+    filter_update_interval_us: int = 40_000
+    accel_fusion_interval_us: int = 40_000
+    mag_fusion_interval_us: int = 40_000
+    baro_fusion_interval_us: int = 40_000
     # attitude
     gyro_noise_density_rad_s_sqrt_hz: float = 3.0e-4
     gyro_bias_rw_rad_s2_sqrt_hz: float = 4.0e-5
     gyro_bias_limit_rad_s: float = 0.2
-    accel_dir_noise_rad: float = 0.03
-    accel_dir_noise_unaided_rad: float = 0.3
-    accel_manoeuvre_noise_gain: float = 10.0
+    accel_dir_noise_rad: float = 0.0212
+    accel_dir_noise_unaided_rad: float = 0.212
+    accel_manoeuvre_noise_gain: float = 7.07
     accel_gate_m_s2: float = 2.5
     mag_noise_gauss: float = 0.002
     mag_heading_noise_min_rad: float = 0.02

@@ -2,8 +2,9 @@
 
 Pure: no clock, no I/O. Time enters only as the samples' ``timestamp_us``; the filter time is that of
 the last IMU sample. Magnetometer and baro samples are fused at the filter time they arrive at; a GPS
-fix is first carried from its own timestamp to the filter time with the IMU's delta-velocity
-history (so delivery latency up to ``gps_latency_max_s`` costs little), not by re-running the filter.
+fix waits for the next filter update and is then carried from its own timestamp to the filter time
+with the IMU's delta-velocity history (so delivery latency up to ``gps_latency_max_s`` costs little),
+not by re-running the filter.
 
 Two rates, after PX4 EKF2 (IMU down-sampling to the ``EKF2_PREDICT_US`` filter period,
 ``src/modules/ekf2/EKF/imu_down_sampler/imu_down_sampler.cpp``; output at IMU rate,
@@ -24,8 +25,8 @@ Wiring (each arrow is a filterpy predict or update):
   estimated manoeuvre acceleration and skipped above ``accel_gate_m_s2``.
 * Magnetometer: every ``mag_fusion_interval_us`` a heading update against the tilted-dipole field at
   the origin (:func:`autopilot.environment.earth_field_enu_gauss`), the same model the plant uses.
-* Barometer: ``isa_altitude_m(p) − origin altitude``, averaged over ``baro_fusion_interval_us``,
-  fused as ``p_z + b_baro``.
+* Barometer: ``isa_altitude_m(p̄) − origin altitude`` with ``p̄`` the pressure averaged over
+  ``baro_fusion_interval_us``, fused as ``p_z + b_baro``.
 * GPS: geodetic → local ENU about the origin (:class:`~autopilot.estimation._enu.LocalEnu`, the
   steps of ``pymap3d.geodetic2enu`` in scalar arithmetic); position and velocity
   updates of the position KF; and every ``tilt_aid_window_s`` the IMU-vs-GPS delta-velocity residual
@@ -61,6 +62,11 @@ _G = STANDARD_GRAVITY_M_S2
 _ZERO3: Vec3 = (0.0, 0.0, 0.0)
 _LAT_LIMIT_DEG = 90.0
 _LON_LIMIT_DEG = 180.0
+
+
+_PendingFix = tuple[int, Vec3, Vec3, float, float]
+"""A GPS fix waiting for the next filter update: ``(timestamp [µs], position [m, ENU], velocity
+[m/s, ENU], horizontal σ [m], vertical σ [m])``."""
 
 
 def _finite3(v: Vec3) -> bool:
@@ -127,16 +133,17 @@ class Estimator:
         "_baro_last_fusion_us",
         "_baro_n",
         "_baro_offset_pending",
-        "_baro_sum_m",
+        "_baro_sum_hpa",
         "_book",
         "_cfg",
         "_enu",
         "_gps_last_valid_us",
+        "_gps_pending",
         "_gps_pos_reject_since_us",
         "_gps_vel_reject_since_us",
         "_last_accel_flu",
         "_last_accel_fusion_us",
-        "_last_baro_amsl_m",
+        "_last_baro_hpa",
         "_last_mag_flu",
         "_last_mag_fusion_us",
         "_mag_ref_enu_gauss",
@@ -172,13 +179,14 @@ class Estimator:
         self._last_mag_flu: Vec3 | None = None
         self._last_accel_fusion_us: int | None = None
         self._last_mag_fusion_us: int | None = None
-        self._last_baro_amsl_m: float | None = None
+        self._last_baro_hpa: float | None = None
         self._baro_last_fusion_us: int | None = None
-        self._baro_sum_m = 0.0
+        self._baro_sum_hpa = 0.0
         self._baro_n = 0
         self._baro_offset_pending = False
         self._gps_pos_reject_since_us: int | None = None
         self._gps_last_valid_us: int | None = None
+        self._gps_pending: _PendingFix | None = None
         self._gps_vel_reject_since_us: int | None = None
         self._accel_reject_since_us: int | None = None
         self._mag_reject_since_us: int | None = None
@@ -224,6 +232,7 @@ class Estimator:
     def _apply_origin(self, lat_deg: float, lon_deg: float, alt_amsl_m: float) -> None:
         if self._origin is not None and self._pos.initialised:
             self._pos.reset()
+        self._gps_pending = None  # its ENU position is in the previous frame
         self._origin = (lat_deg, lon_deg, alt_amsl_m)
         self._enu = LocalEnu(lat_deg, lon_deg, alt_amsl_m)
         old_heading = self._mag_ref_heading_rad
@@ -339,6 +348,7 @@ class Estimator:
         pos = self._pos
         if pos.initialised and pos.propagate(t_us, accel, att.q_enu_flu, dt_s):
             pos.flush()
+            self._fuse_pending_gps()
         if att_due:
             att.flush()
         last = self._last_accel_fusion_us
@@ -425,24 +435,26 @@ class Estimator:
     # --- barometer ---------------------------------------------------------------------------------------
 
     def on_baro(self, sample: BaroSample) -> None:
-        """Average and fuse barometric altitude (ISA pressure altitude minus the origin altitude)."""
+        """Average and fuse barometric altitude (ISA pressure altitude minus the origin altitude).
+
+        The pressure [hPa] is averaged over ``baro_fusion_interval_us`` and the mean converted once
+        (the ISA curve is straight to ~1e-6 m over the noise and the motion of one interval).
+        """
         p = sample.pressure_hpa
         book = self._book
         if not (math.isfinite(p) and p > 0.0 and math.isfinite(sample.temperature_c)):
             book.baro_invalid += 1
             return
-        alt_amsl = isa_altitude_m(p)
-        self._last_baro_amsl_m = alt_amsl
+        self._last_baro_hpa = p
         pos, origin = self._pos, self._origin
         if not pos.initialised or origin is None:
             return
-        alt_rel = alt_amsl - origin[2]
         if self._baro_offset_pending:
             self._baro_offset_pending = False
-            pos.set_baro_offset(alt_rel - pos.pos_enu_m[2])
+            pos.set_baro_offset(isa_altitude_m(p) - origin[2] - pos.pos_enu_m[2])
             return
         t_us = sample.timestamp_us
-        self._baro_sum_m += alt_rel
+        self._baro_sum_hpa += p
         self._baro_n += 1
         last = self._baro_last_fusion_us
         if last is None:
@@ -452,9 +464,12 @@ class Estimator:
         if t_us - last < cfg.baro_fusion_interval_us:
             return
         n = self._baro_n
-        mean = self._baro_sum_m / n
-        self._baro_sum_m, self._baro_n = 0.0, 0
+        mean = isa_altitude_m(self._baro_sum_hpa / n) - origin[2]
+        self._baro_sum_hpa, self._baro_n = 0.0, 0
         self._baro_last_fusion_us = t_us
+        if self._gps_pending is not None:  # this filter update fuses the waiting fix first
+            pos.flush()
+            self._fuse_pending_gps()
         result = pos.fuse_baro(mean, cfg.baro_noise_m / math.sqrt(n), cfg.innovation_gate_sigma)
         book.baro_innovation_m = result.innovation[0]
         book.baro_test_ratio = result.test_ratio
@@ -466,7 +481,12 @@ class Estimator:
     # --- GPS ---------------------------------------------------------------------------------------------
 
     def on_gps(self, sample: GpsSample) -> None:
-        """Fuse a GPS fix (position via the local ENU origin, velocity, and tilt aiding)."""
+        """Fuse a GPS fix (position via the local ENU origin, velocity, and tilt aiding).
+
+        The first fix aligns the position filter at once; later ones are fused at the next filter
+        update (``filter_update_interval_us`` at most, or the next baro fusion), carried from their
+        timestamp to that time with the IMU's delta-velocity history.
+        """
         book, cfg = self._book, self._cfg
         if not (
             math.isfinite(sample.lat_deg)
@@ -507,9 +527,9 @@ class Estimator:
                 gps_pos_enu[1] + gps_vel_enu[1] * lag_s,
                 gps_pos_enu[2] + gps_vel_enu[2] * lag_s,
             )
-            baro = self._last_baro_amsl_m
-            if baro is not None:
-                offset, self._baro_offset_pending = baro - origin[2] - pos_enu[2], False
+            baro_hpa = self._last_baro_hpa
+            if baro_hpa is not None:
+                offset, self._baro_offset_pending = isa_altitude_m(baro_hpa) - origin[2] - pos_enu[2], False
             else:
                 offset, self._baro_offset_pending = 0.0, True
             pos.initialise(t_now, pos_enu, gps_vel_enu, offset, std_h, std_v)
@@ -517,10 +537,28 @@ class Estimator:
             self._gps_pos_reject_since_us = self._gps_vel_reject_since_us = None
             self._aid_t0_us = None
             return
-        pos.flush()  # the filter, and its delta-velocity history, up to the latest IMU sample
+        if self._gps_pending is not None:  # two fixes within one filter interval: the first one now
+            pos.flush()
+            self._fuse_pending_gps()
+        # fused at the next filter update (at most filter_update_interval_us from now), like the
+        # other sensors, rather than predicting the filter once more for it now
+        self._gps_pending = (t_gps, gps_pos_enu, gps_vel_enu, std_h, std_v)
+
+    def _fuse_pending_gps(self) -> None:
+        """Fuse the fix waiting for a filter update; the position filter has just been predicted to
+        the latest IMU sample (its delta-velocity history included)."""
+        pending = self._gps_pending
+        if pending is None:
+            return
+        self._gps_pending = None
+        t_gps, gps_pos_enu, gps_vel_enu, std_h, std_v = pending
+        book, cfg, pos = self._book, self._cfg, self._pos
+        t_now = self._t_us
+        assert t_now is not None
+        lag_s = max(0, t_now - t_gps) * 1e-6
         hist = pos.history
         c_gps = hist.at(t_gps)
-        if c_gps is None:
+        if lag_s > cfg.gps_latency_max_s or c_gps is None:
             book.gps_stale += 1
             return
         last_valid = self._gps_last_valid_us

@@ -21,7 +21,8 @@ from autopilot.environment import earth_field_enu_gauss, isa_pressure_hpa
 from autopilot.estimation import Estimator, EstimatorConfig, EstimatorStatus
 from autopilot.estimation._enu import LocalEnu
 from autopilot.estimation._history import DeltaVelocityHistory
-from autopilot.estimation.attitude import align_triad
+from autopilot.estimation.attitude import AttitudeMekf, align_triad
+from autopilot.estimation.position import PositionKf
 from autopilot.messages import BaroSample, GpsSample, ImuSample, MagSample, TrajectorySetpoint, VehicleState
 from autopilot.rotation import (
     Quat,
@@ -502,6 +503,81 @@ def test_same_inputs_same_outputs(hover20: list[Truth]) -> None:
     assert a.status().origin_lla == HOME  # an explicit origin survives reset()
     assert run(a, stream) == states_a
     assert a.status() == b.status()
+
+
+# --- (g) IMU-rate output, filter-rate prediction ---------------------------------------------------------
+
+
+def test_state_follows_every_imu_sample(hover20: list[Truth]) -> None:
+    """The filters predict once per filter interval, but the output moves with every IMU sample: its
+    time, rate and attitude are those of the latest sample, and across a sample without any fusion it
+    moves by that sample's integration only (rate and velocity times dt; no jump at filter updates)."""
+    est = estimator_at_home()
+    stream = sensor_stream(hover20[:1500], seed=13)
+    run(est, stream[:1000])
+
+    def fusions(st: EstimatorStatus) -> int:
+        return st.accel_fused + st.mag_fused + st.tilt_aid_fused + st.gps_fused + st.baro_fused
+
+    prev, quiet = est.state(), 0
+    for samples in stream[1000:]:
+        before = est.status()
+        for s in samples:
+            feed(est, s)
+        st = est.state()
+        imu = samples[0]
+        assert isinstance(imu, ImuSample)
+        assert st.timestamp_us == imu.timestamp_us
+        rate = np.subtract(imu.gyro_flu_rad_s, before.gyro_bias_flu_rad_s)  # the bias it was corrected with
+        assert st.rate_flu_rad_s == pytest.approx(rate, abs=1e-12)
+        assert st.q_enu_flu != prev.q_enu_flu
+        assert st.pos_enu_m != prev.pos_enu_m
+        if fusions(est.status()) == fusions(before):
+            quiet += 1
+            dt_s = IMU_DT_US * 1e-6
+            assert math.radians(attitude_error_deg(st.q_enu_flu, prev.q_enu_flu)) <= (
+                math.hypot(*rate) * dt_s + 1e-7  # the acos in attitude_error_deg resolves ~1e-8 rad
+            )
+            speed = max(math.hypot(*st.vel_enu_m_s), math.hypot(*prev.vel_enu_m_s))
+            assert math.dist(st.pos_enu_m, prev.pos_enu_m) <= speed * dt_s + 1e-3 * dt_s
+        prev = st
+    assert quiet > 300  # most samples fuse nothing (fusions every 40 ms, GPS at 10 Hz)
+
+
+def _rotating(q: Quat, k: int) -> Quat:
+    return quat_multiply(q, euler_to_quat(0.004 * k, -0.006 * k, 0.01 * k))
+
+
+def test_one_filter_update_per_interval_matches_per_sample_updates() -> None:
+    """Predicting the covariance (and the position state) once over ten IMU samples gives what ten
+    per-sample predictions give, and it does not move the output."""
+    cfg = EstimatorConfig()
+    q0 = euler_to_quat(0.1, -0.2, 0.5)
+    att_once, att_each = AttitudeMekf(cfg), AttitudeMekf(cfg)
+    pos_once, pos_each = PositionKf(cfg), PositionKf(cfg)
+    for att in (att_once, att_each):
+        att.initialise(q0)
+    for pos in (pos_once, pos_each):
+        pos.initialise(0, (1.0, 2.0, 10.0), (0.5, -0.2, 0.1), 0.3, 0.3, 0.4)
+    for k in range(1, 11):
+        for att, pos in ((att_once, pos_once), (att_each, pos_each)):
+            att.propagate((0.8, -0.5, 1.2), 0.004)
+            pos.propagate(k * 4000, (0.5, -0.3, 9.9), _rotating(q0, k), 0.004)
+        att_each.flush()
+        pos_each.flush()
+    q_out, p_out, v_out = att_once.q_enu_flu, pos_once.pos_enu_m, pos_once.vel_enu_m_s
+    att_once.flush()
+    pos_once.flush()
+    assert att_once.q_enu_flu == pytest.approx(q_out, abs=1e-12)
+    assert pos_once.pos_enu_m == pytest.approx(p_out, abs=1e-12)
+    assert pos_once.vel_enu_m_s == pytest.approx(v_out, abs=1e-12)
+    assert att_once.q_enu_flu == pytest.approx(att_each.q_enu_flu, abs=1e-12)
+    assert pos_once.pos_enu_m == pytest.approx(pos_each.pos_enu_m, abs=1e-12)
+    assert pos_once.history.latest == pytest.approx(pos_each.history.latest, abs=1e-12)
+    assert att_once.attitude_std_rad() == pytest.approx(att_each.attitude_std_rad(), rel=1e-4)
+    assert att_once.gyro_bias_std_rad_s() == pytest.approx(att_each.gyro_bias_std_rad_s(), rel=1e-6)
+    assert pos_once.pos_std_enu_m() == pytest.approx(pos_each.pos_std_enu_m(), rel=1e-4)
+    assert pos_once.vel_std_enu_m_s() == pytest.approx(pos_each.vel_std_enu_m_s(), rel=1e-4)
 
 
 # --- smaller pieces -----------------------------------------------------------------------------------------
