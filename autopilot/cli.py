@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
-import gc
 import logging
 import signal
 import sys
@@ -199,12 +198,7 @@ def config_from_args(args: argparse.Namespace) -> AppConfig:
 
 async def _main_async(config: AppConfig) -> None:
     app = FlightController(config)
-    # The control loop allocates many small, short-lived objects; the cyclic collector's full passes
-    # over the long-lived import-time objects are what costs milliseconds. Freeze those, and collect
-    # the young generation less often (reference counting frees almost everything anyway).
-    gc.collect()
-    gc.freeze()
-    gc.set_threshold(50_000, 50, 100)
+    runtime.tune_gc()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
         with contextlib.suppress(NotImplementedError, RuntimeError):

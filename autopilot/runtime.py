@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import asyncio
+import gc
 import importlib.util
 import os
 from collections.abc import Coroutine
@@ -78,3 +79,16 @@ def pair_cpu(choice: str, *, lockstep: bool) -> int | None:
     if cpu not in allowed_cpus():
         raise ValueError(f"CPU {cpu} is not available (allowed: {', '.join(map(str, allowed_cpus()))})")
     return cpu
+
+
+def tune_gc() -> None:
+    """Garbage-collector settings for a process with a fixed-rate loop.
+
+    The loops allocate many small, short-lived objects that reference counting frees at once; what
+    costs milliseconds are the cyclic collector's full passes over the long-lived import-time objects
+    (numba, scipy, pymavlink's generated classes). Those are frozen out of collection, and the young
+    generation is collected less often.
+    """
+    gc.collect()
+    gc.freeze()
+    gc.set_threshold(50_000, 50, 100)

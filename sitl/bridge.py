@@ -35,6 +35,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from autopilot import runtime
 from autopilot.airframe import Vehicle
 from autopilot.clock import WallClock
 from autopilot.mavlink.codec import MavlinkCodec, MAVLinkMessage
@@ -424,6 +425,7 @@ class PlantServer:
 async def run_plant(config: PlantConfig) -> None:
     """Serve until the duration ends or SIGINT/SIGTERM arrive; print the bound endpoint on stdout."""
     server = PlantServer(config)
+    runtime.tune_gc()  # after the plant kernel is compiled and its first state built
     ready = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
