@@ -26,7 +26,8 @@ Wiring (each arrow is a filterpy predict or update):
 * Magnetometer: every ``mag_fusion_interval_us`` a heading update against the tilted-dipole field at
   the origin (:func:`autopilot.environment.earth_field_enu_gauss`), the same model the plant uses.
 * Barometer: ``isa_altitude_m(p̄) − origin altitude`` with ``p̄`` the pressure averaged over
-  ``baro_fusion_interval_us``, fused as ``p_z + b_baro``.
+  ``baro_fusion_interval_us`` (carried from the samples' mean time to the fusion time with the
+  vertical velocity), fused as ``p_z + b_baro``.
 * GPS: geodetic → local ENU about the origin (:class:`~autopilot.estimation._enu.LocalEnu`, the
   steps of ``pymap3d.geodetic2enu`` in scalar arithmetic); position and velocity
   updates of the position KF; and every ``tilt_aid_window_s`` the IMU-vs-GPS delta-velocity residual
@@ -134,6 +135,7 @@ class Estimator:
         "_baro_n",
         "_baro_offset_pending",
         "_baro_sum_hpa",
+        "_baro_sum_t_us",
         "_book",
         "_cfg",
         "_enu",
@@ -182,6 +184,7 @@ class Estimator:
         self._last_baro_hpa: float | None = None
         self._baro_last_fusion_us: int | None = None
         self._baro_sum_hpa = 0.0
+        self._baro_sum_t_us = 0
         self._baro_n = 0
         self._baro_offset_pending = False
         self._gps_pos_reject_since_us: int | None = None
@@ -265,18 +268,13 @@ class Estimator:
     def state(self) -> VehicleState:
         """Current estimate. Position/velocity are zero until the GPS alignment, the attitude identity
         until the accelerometer/magnetometer alignment."""
-        t = self._t_us if self._t_us is not None else 0
-        if self._pos.initialised:
-            pos, vel = self._pos.pos_enu_m, self._pos.vel_enu_m_s
-        else:
-            pos, vel = _ZERO3, _ZERO3
-        return VehicleState(
-            timestamp_us=t,
-            pos_enu_m=pos,
-            vel_enu_m_s=vel,
-            q_enu_flu=self._att.q_enu_flu,
-            rate_flu_rad_s=self._att.rate_flu_rad_s,
-        )
+        t = self._t_us
+        att, pos = self._att, self._pos
+        if pos.initialised:  # positional arguments: this runs every control period
+            return VehicleState(
+                0 if t is None else t, pos.pos_enu_m, pos.vel_enu_m_s, att.q_enu_flu, att.rate_flu_rad_s
+            )
+        return VehicleState(0 if t is None else t, _ZERO3, _ZERO3, att.q_enu_flu, att.rate_flu_rad_s)
 
     def status(self) -> EstimatorStatus:
         """Snapshot of flags, innovations, test ratios, uncertainties and counters."""
@@ -438,7 +436,9 @@ class Estimator:
         """Average and fuse barometric altitude (ISA pressure altitude minus the origin altitude).
 
         The pressure [hPa] is averaged over ``baro_fusion_interval_us`` and the mean converted once
-        (the ISA curve is straight to ~1e-6 m over the noise and the motion of one interval).
+        (the ISA curve is straight to ~1e-6 m over the noise and the motion of one interval); that
+        altitude belongs to the samples' mean time, half an interval ago, so it is carried to the
+        fusion time with the estimated vertical velocity (2 cm at 2 m/s and 40 ms otherwise).
         """
         p = sample.pressure_hpa
         book = self._book
@@ -455,6 +455,7 @@ class Estimator:
             return
         t_us = sample.timestamp_us
         self._baro_sum_hpa += p
+        self._baro_sum_t_us += t_us
         self._baro_n += 1
         last = self._baro_last_fusion_us
         if last is None:
@@ -464,8 +465,10 @@ class Estimator:
         if t_us - last < cfg.baro_fusion_interval_us:
             return
         n = self._baro_n
-        mean = isa_altitude_m(self._baro_sum_hpa / n) - origin[2]
-        self._baro_sum_hpa, self._baro_n = 0.0, 0
+        # the mean is the altitude at the samples' mean time: carry it to now with the vertical velocity
+        lag_s = (t_us - self._baro_sum_t_us / n) * 1e-6
+        mean = isa_altitude_m(self._baro_sum_hpa / n) - origin[2] + pos.vel_enu_m_s[2] * lag_s
+        self._baro_sum_hpa, self._baro_sum_t_us, self._baro_n = 0.0, 0, 0
         self._baro_last_fusion_us = t_us
         if self._gps_pending is not None:  # this filter update fuses the waiting fix first
             pos.flush()
