@@ -217,6 +217,15 @@ PARAMS: tuple[ParamDef, ...] = (
         "Land detector: vertical speed below which the vehicle may be landed.",
     ),
     _f("COM_OF_LOSS_T", 1.0, 0.2, 60.0, "s", _NAV, "Offboard setpoints older than this count as lost."),
+    _f(
+        "COM_DISARM_PRFLT",
+        10.0,
+        -1.0,
+        300.0,
+        "s",
+        _NAV,
+        "Armed on the ground without taking off for this long: auto-disarm (0 or less: never).",
+    ),
     # --- system ---------------------------------------------------------------------------------------
     _i("MAV_SYS_ID", 1, 1, 250, "", _SYS, "MAVLink system id (instance N uses 1+N unless set)."),
     _i("SYS_AUTOSTART", 4001, 0, 9999999, "", _SYS, "Airframe id, as PX4 numbers them (4001: generic quad)."),

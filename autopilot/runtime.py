@@ -5,9 +5,12 @@
   wake-up several-fold (a bare two-process UDP ping-pong on one core: 49 µs round trip with asyncio,
   9 µs with uvloop; ``tools/bench_sitl.py`` reports both).
 * CPU: a lockstep exchange is strictly sequential (the plant waits for the controller and vice versa),
-  so nothing runs in parallel, and on a virtual machine each cross-core wake-up costs tens of µs
-  (measured here: 76 µs blocking-socket round trip across two cores, 8 µs on one). ``sitl run`` therefore
-  pins both processes to one CPU in lockstep; ``--cpu`` does it for a process started by hand.
+  so nothing runs in parallel, and on a virtual machine each cross-core wake-up costs tens of µs.
+  Measured on the project's 2-vCPU test VM: a blocking-socket UDP round trip takes 76 µs across the two
+  CPUs and 8 µs on one; busy-polling across them still 27 µs; and two CPU-bound processes, one per vCPU,
+  each run at half speed (the vCPUs share one core's throughput), so polling on the other CPU slows the
+  working process down. ``sitl run`` therefore pins both processes to one CPU in lockstep; ``--cpu``
+  does it for a process started by hand. ``--busy-poll-us`` is there for hosts with two real cores.
 """
 
 from __future__ import annotations

@@ -330,7 +330,9 @@ class PlantServer:
             if cfg.busy_poll_us > 0 and controller_present and not answered.done():
                 self._busy_poll(answered, cfg.busy_poll_us)
             lockstep = link.last_actuator is None or link.last_actuator.lockstep
+            yielded = False
             if lockstep and controller_present and not answered.done():
+                yielded = True
                 # a bare future and one timer per step: asyncio.wait_for would create a task each step
                 timer = loop.call_later(cfg.actuator_timeout_s, _expire, answered)
                 try:
@@ -370,7 +372,7 @@ class PlantServer:
             if factor > 0.0:
                 due = pace_origin_wall_us + round((self.state.time_us - pace_origin_sim_us) / factor)
                 await wall.sleep_until(due)
-            else:
+            elif not yielded:
                 await asyncio.sleep(0)  # let the receive callbacks run between steps
 
     def _write_outputs(self) -> None:

@@ -34,7 +34,6 @@ from autopilot.rotation import Vec3, quat_to_euler, wrap_pi
 
 _LAND_SLOW_ALT_M = 3.0  # below this height above home the descent slows to MPC_LAND_SPEED
 _ARRIVED_SPEED_M_S = 0.3
-_PREFLIGHT_DISARM_S = 10.0  # PX4 COM_DISARM_PRFLT: armed on the ground without taking off
 _LAND_BELOW_M = 100.0  # LAND aims this far below home: the descent rate, not the target, ends it
 
 
@@ -463,7 +462,8 @@ class Navigator:
             return self._output(now_us, None, idle=False)
         # armed on the ground and never took off: idle, then auto-disarm
         if self.landed is LandedState.ON_GROUND:
-            if now_us - self._armed_at_us > _PREFLIGHT_DISARM_S * 1e6:
+            limit_s = self._params.get("COM_DISARM_PRFLT")
+            if limit_s > 0.0 and now_us - self._armed_at_us > limit_s * 1e6:
                 self._disarm("Disarmed: no takeoff")
                 return self._output(now_us, None, idle=False)
             sm = self._smoother

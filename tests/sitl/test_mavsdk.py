@@ -33,7 +33,13 @@ class Sitl:
 
 def start_vehicle(out_dir: Path, frame: str, seed: int = 2) -> Sitl:
     plant, port = start_plant(out_dir, "--seed", str(seed), frame=frame)
-    ap = start_autopilot(port, out_dir, "--gcs-port", "0", "--api-port", "0", frame=frame)
+    # MAVSDK waits in wall time (an armed-state update comes with the 1 Hz heartbeat) while lockstep runs
+    # ~20x faster: PX4's 10 s preflight auto-disarm would be 0.5 s of wall time. A minute is given instead.
+    params = out_dir / "params.toml"
+    params.write_text("COM_DISARM_PRFLT = 60.0\n", encoding="utf-8")
+    ap = start_autopilot(
+        port, out_dir, "--gcs-port", "0", "--api-port", "0", "--params", str(params), frame=frame
+    )
     _, line = ap.wait_line(r"api link on 127\.0\.0\.1:\d+", 60.0)
     api_port = int(line.split("api link on 127.0.0.1:")[1].split(",")[0])
     return Sitl(plant, ap, api_port, out_dir)
