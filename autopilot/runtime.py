@@ -7,10 +7,13 @@
 * CPU: a lockstep exchange is strictly sequential (the plant waits for the controller and vice versa),
   so nothing runs in parallel, and on a virtual machine each cross-core wake-up costs tens of µs.
   Measured on the project's 2-vCPU test VM: a blocking-socket UDP round trip takes 76 µs across the two
-  CPUs and 8 µs on one; busy-polling across them still 27 µs; and two CPU-bound processes, one per vCPU,
-  each run at half speed (the vCPUs share one core's throughput), so polling on the other CPU slows the
-  working process down. ``sitl run`` therefore pins both processes to one CPU in lockstep; ``--cpu``
-  does it for a process started by hand. ``--busy-poll-us`` is there for hosts with two real cores.
+  CPUs and 8 µs on one, and 27 µs across them when the receiver busy-polls. On one CPU the two Python
+  processes evict each other's caches at every switch; across CPUs each sleeping process pays the
+  wake-up. ``tools/bench_sitl.py``, quiet machine: one CPU 17×, unpinned 9×, one CPU each with
+  busy polling 29× real time. Busy polling keeps both CPUs 100 % busy and slows everything else
+  on the machine (with a third busy process it fell to 6–9×), so ``sitl run`` pins both processes to
+  one CPU by default and busy-polls on two only when asked (``--busy-poll``); ``--cpu`` and
+  ``--busy-poll-us`` do the same for processes started by hand.
 """
 
 from __future__ import annotations
@@ -59,6 +62,15 @@ def pin_to_cpu(cpu: int) -> None:
     if cpu not in cpus:
         raise ValueError(f"CPU {cpu} is not available (allowed: {', '.join(map(str, cpus))})")
     os.sched_setaffinity(0, {cpu})
+
+
+BUSY_POLL_US = 2000  # the busy-poll budget ``sitl run --busy-poll`` gives both processes [µs]
+
+
+def busy_pair_cpus() -> tuple[int, int] | None:
+    """(plant CPU, autopilot CPU) for a busy-polling pair: the last two allowed CPUs (None if only one)."""
+    cpus = allowed_cpus()
+    return (cpus[-2], cpus[-1]) if len(cpus) >= 2 else None
 
 
 def pair_cpu(choice: str, *, lockstep: bool) -> int | None:

@@ -85,6 +85,11 @@ def build_parser() -> argparse.ArgumentParser:
         default="auto",
         help="CPU for both processes: auto (one shared CPU in lockstep), none, or a number (default auto)",
     )
+    run.add_argument(
+        "--busy-poll",
+        action="store_true",
+        help="lockstep: one CPU each, both busy-poll their sockets (fastest, keeps two CPUs busy)",
+    )
     demo = sub.add_parser("demo", help="the main job: fly a MAVSDK survey in SITL and print a summary")
     add_demo_arguments(demo)
     return ap
@@ -132,9 +137,18 @@ async def _run_both(args: argparse.Namespace) -> int:
         cpu = runtime.pair_cpu(args.cpu, lockstep=args.speed_factor == 0.0)
     except ValueError as exc:
         raise CliError(f"--cpu: {exc}") from None
+    busy: tuple[int, int] | None = None
+    if args.busy_poll:
+        if args.speed_factor != 0.0:
+            raise CliError("--busy-poll is for lockstep (speed factor 0)")
+        busy = runtime.busy_pair_cpus()
+        if busy is None:
+            raise CliError("--busy-poll needs two CPUs")
+        cpu = None
     pair = await start_pair(
         log_dir,
         cpu=cpu,
+        busy_poll=(*busy, runtime.BUSY_POLL_US) if busy is not None else None,
         frame=args.frame,
         vehicle=args.vehicle,
         instance=args.instance,

@@ -73,15 +73,23 @@ async def start_pair(
     quiet: bool = False,
     ephemeral_links: bool = True,
     cpu: int | None = None,
+    busy_poll: tuple[int, int, int] | None = None,
 ) -> ProcessPair:
     """Start the plant on a free port, then the autopilot against it; return once both are up.
 
     ``cpu``: pin both processes to this CPU (what a lockstep pair wants, see :mod:`autopilot.runtime`).
+    ``busy_poll``: (plant CPU, autopilot CPU, µs) — one CPU each, both polling their sockets that long.
     """
     log_dir.mkdir(parents=True, exist_ok=True)
     common = ["--frame", frame, *(["--vehicle", vehicle] if vehicle else []), "--instance", str(instance)]
     if cpu is not None:
         common += ["--cpu", str(cpu)]
+    plant_extra: list[str] = []
+    ap_extra: list[str] = []
+    if busy_poll is not None:
+        plant_cpu, ap_cpu, budget_us = busy_poll
+        plant_extra = ["--cpu", str(plant_cpu), "--busy-poll-us", str(budget_us)]
+        ap_extra = ["--cpu", str(ap_cpu), "--busy-poll-us", str(budget_us)]
     plant_cmd = [
         sys.executable,
         "-m",
@@ -98,6 +106,7 @@ async def start_pair(
         str(log_dir / "truth.csv"),
         "--summary-json",
         str(log_dir / "plant.json"),
+        *plant_extra,
     ]
     if home:
         plant_cmd += ["--home", home]
@@ -122,7 +131,7 @@ async def start_pair(
         ap_cmd += ["--script", script]
     if duration_s:
         ap_cmd += ["--duration", str(duration_s)]
-    ap_cmd += list(autopilot_args)
+    ap_cmd += ap_extra + list(autopilot_args)
     autopilot = await asyncio.create_subprocess_exec(*ap_cmd, stderr=asyncio.subprocess.PIPE)
     assert autopilot.stderr is not None
     loop = asyncio.get_running_loop()

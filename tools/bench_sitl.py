@@ -278,17 +278,20 @@ class Setup:
 
 def lockstep_setups() -> dict[str, Setup]:
     """The lockstep setups the benchmark knows; ``one-cpu`` is what ``sitl run`` does by default."""
-    cpus = runtime.allowed_cpus()
     one = runtime.lockstep_cpu()
-    other = next((c for c in reversed(cpus) if c != one), None)
+    busy = runtime.busy_pair_cpus()
     setups = {
         "one-cpu": Setup(f"one CPU ({one}), uvloop [sitl run default]", one, one, "uvloop"),
         "one-cpu-asyncio": Setup(f"one CPU ({one}), asyncio loop", one, one, "asyncio"),
         "unpinned": Setup("unpinned, uvloop", None, None, "uvloop"),
     }
-    if other is not None:
+    if busy is not None:
         setups["two-cpu-busy"] = Setup(
-            f"CPUs {other}/{one}, uvloop, busy-poll 2 ms", other, one, "uvloop", 2000
+            f"CPUs {busy[0]}/{busy[1]}, uvloop, busy-poll [sitl run --busy-poll]",
+            busy[0],
+            busy[1],
+            "uvloop",
+            runtime.BUSY_POLL_US,
         )
     return setups
 
@@ -514,9 +517,17 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{label:44s} {m_speed:8.2f}× {step_us:13.0f} {_cpus(long)} {long.final_alt_m:6.2f}{mark}")
     verdict = "meets" if speed >= TARGET_LOCKSTEP_X else "MISSES"
     print(
-        f"target ≥ {TARGET_LOCKSTEP_X:g}× ({4000 / TARGET_LOCKSTEP_X:.0f} µs per 4 ms step): "
-        f"{speed:.2f}×, ratio {speed_ratio:.2f}  {verdict}"
+        f"target ≥ {TARGET_LOCKSTEP_X:g}× ({4000 / TARGET_LOCKSTEP_X:.0f} µs per 4 ms step), "
+        f"{known[head_name].label}: {speed:.2f}×, ratio {speed_ratio:.2f}  {verdict}"
     )
+    best = max(chosen, key=lambda name: marginal[name][2])
+    if best != head_name:
+        b_speed = marginal[best][2]
+        b_verdict = "meets" if b_speed >= TARGET_LOCKSTEP_X else "MISSES"
+        print(
+            f"fastest setup, {known[best].label}: {b_speed:.2f}×, "
+            f"ratio {b_speed / TARGET_LOCKSTEP_X:.2f}  {b_verdict}"
+        )
     per_step = _per_step_us(ls[1])
     print(
         f"per 4 ms step ({known[head_name].label}, {ls[1].duration_s:g} s run): "

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from autopilot import runtime
 from autopilot.mavlink.codec import MavlinkCodec
 from tests.sitl.procs import (
     attitude_error_deg,
@@ -291,9 +292,43 @@ def test_sitl_run_stops_both_on_sigterm(tmp_path: Path) -> None:
     assert (tmp_path / "summary.json").exists()  # the autopilot wrote its logs on the way out
 
 
+@pytest.mark.skipif(len(runtime.allowed_cpus()) < 2, reason="busy polling needs two CPUs")
+def test_sitl_run_busy_poll_flies_on_two_cpus(tmp_path: Path) -> None:
+    """`sitl run --busy-poll`: one CPU each, both polling; it flies the script and both exit at the end."""
+    run = spawn(
+        [
+            "-m",
+            "sitl.cli",
+            "run",
+            "--busy-poll",
+            "--log-dir",
+            str(tmp_path),
+            "--script",
+            "0:0,0,3",
+            "--duration",
+            "6",
+        ],
+        "sitl run",
+    )
+    try:
+        assert run.wait(120.0) == 0, run.text()
+    finally:
+        run.kill()
+    truth = read_csv(tmp_path / "truth.csv")
+    assert truth["z_enu_m"][-1] == pytest.approx(3.0, abs=0.3)
+    summary = read_json(tmp_path / "summary.json")
+    assert summary["exit_reason"] == "duration reached"
+    assert summary["sim_link"]["sensor_messages"] >= 0.95 * 6.0 * 250
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
+        (["-m", "sitl.cli", "run", "--busy-poll", "--speed-factor", "1"], "--busy-poll is for lockstep"),
+        (["-m", "sitl.cli", "run", "--cpu", "999"], "--cpu"),
+        (["-m", "sitl.cli", "plant", "--busy-poll-us", "-5"], "--busy-poll-us"),
+        (["-m", "autopilot.cli", "--busy-poll-us", "1000000"], "--busy-poll-us"),
+        (["-m", "autopilot.cli", "--cpu", "999"], "--cpu"),
         (["-m", "autopilot.cli", "--sim", "nonsense"], "expected HOST:PORT"),
         (["-m", "autopilot.cli", "--script", "0:1,2"], "expected 3 or 4 numbers"),
         (["-m", "autopilot.cli", "--vehicle", "/nonexistent.toml"], "cannot read vehicle file"),
