@@ -156,7 +156,9 @@ class FlightController:
         self.codec = MavlinkCodec(1 + config.instance, 1)
         self.estimator = Estimator()
         self.cascade = Cascade(config.vehicle, p)
-        self.clock: LockstepClock | WallClock = LockstepClock() if config.lockstep else WallClock()
+        self.clock: LockstepClock | WallClock = (
+            LockstepClock() if config.lockstep else WallClock(spin_us=p.get_int("LOOP_SPIN_US"))
+        )
         self.att_hz = p.get_int("LOOP_ATT_HZ")
         self.period_us = round(1e6 / self.att_hz)
         self.pos_every = max(1, round(self.att_hz / p.get_int("LOOP_POS_HZ")))

@@ -124,9 +124,19 @@ def _load_timerfd() -> tuple[object, object] | None:
 class WallClock:
     """``CLOCK_MONOTONIC`` with precise sleeping through a ``timerfd`` (Linux) registered with asyncio."""
 
-    __slots__ = ("_busy", "_fd", "_settime", "precise")
+    __slots__ = ("_busy", "_fd", "_settime", "precise", "spin_us")
 
-    def __init__(self, *, use_timerfd: bool = True) -> None:
+    def __init__(self, *, use_timerfd: bool = True, spin_us: int = 0) -> None:
+        """Args:
+        use_timerfd: sleep on a timerfd (Linux); False: plain ``asyncio.sleep``.
+        spin_us: wake this long before each deadline and wait the rest actively [µs]. A virtual CPU
+            that halts when idle takes ~100 µs (and now and then several hundred) to be woken by the
+            host; the last ``spin_us`` before a deadline are spent polling the clock instead, so the
+            tick starts on time at the cost of up to ``spin_us`` CPU per tick (0: never spin).
+        """
+        if spin_us < 0:
+            raise ValueError(f"spin_us must be >= 0, got {spin_us}")
+        self.spin_us = spin_us
         self._busy = False
         self._fd = -1
         self._settime: object = None
@@ -166,6 +176,16 @@ class WallClock:
             return
         if self._busy:
             raise RuntimeError("WallClock.sleep_until is already in use by another task")
+        wake_us = deadline_us - self.spin_us
+        if wake_us > self.now_us():
+            await self._sleep_timerfd(loop, wake_us)
+        if self.spin_us:
+            now = time.monotonic_ns
+            deadline_ns = deadline_us * 1000
+            while now() < deadline_ns:
+                pass
+
+    async def _sleep_timerfd(self, loop: asyncio.AbstractEventLoop, deadline_us: int) -> None:
         spec = _TimerSpec(0, 0, deadline_us // 1_000_000, (deadline_us % 1_000_000) * 1000)
         if self._settime(self._fd, _TFD_TIMER_ABSTIME, ctypes.byref(spec), None) != 0:  # type: ignore[operator]
             raise OSError(ctypes.get_errno(), "timerfd_settime failed")

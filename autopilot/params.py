@@ -232,6 +232,15 @@ PARAMS: tuple[ParamDef, ...] = (
     # --- loop rates -----------------------------------------------------------------------------------
     _i("LOOP_ATT_HZ", 250, 100, 1000, "Hz", _LOOP, "Rate of the attitude loop, mixer and actuator output."),
     _i("LOOP_POS_HZ", 50, 10, 250, "Hz", _LOOP, "Rate of the position loop."),
+    _i(
+        "LOOP_SPIN_US",
+        300,
+        0,
+        2000,
+        "us",
+        _LOOP,
+        "Wall-clock mode: wake this long before each tick and wait the rest actively (0: never).",
+    ),
 )
 
 PARAMS_BY_NAME: Mapping[str, ParamDef] = {p.name: p for p in PARAMS}

@@ -55,6 +55,21 @@ async def test_wall_clock_sleeps_until_the_deadline() -> None:
         clock.close()
 
 
+@pytest.mark.parametrize("spin_us", [300, 5000])
+async def test_wall_clock_spinning_never_returns_early(spin_us: int) -> None:
+    """With a spin margin (shorter or longer than the sleep) the deadline still bounds the return."""
+    clock = WallClock(spin_us=spin_us)
+    try:
+        for _ in range(20):
+            deadline = clock.now_us() + 2000
+            await clock.sleep_until(deadline)
+            assert clock.now_us() >= deadline
+    finally:
+        clock.close()
+    with pytest.raises(ValueError, match="spin_us"):
+        WallClock(spin_us=-1)
+
+
 async def test_wall_clock_single_sleeper() -> None:
     clock = WallClock()
     if not clock.precise:
