@@ -505,7 +505,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(f"(marginal speed = Δsim / Δwall between the {short_s:g} s and {long_s:g} s runs of each setup)")
     print(
-        f"{'setup':44s} {'sim/wall':>9s} {'wall µs/step':>13s} "
+        f"{'setup':52s} {'sim/wall':>9s} {'wall µs/step':>13s} "
         f"{'CPU plant':>10s} {'CPU ap':>8s} {'alt m':>6s}"
     )
     for name in chosen:
@@ -514,7 +514,7 @@ def main(argv: list[str] | None = None) -> int:
         step_us = m_wall / m_sim * 4000.0 if m_sim > 0 else float("nan")
         mark = "  ← held to the target" if name == head_name else ""
         label = known[name].label
-        print(f"{label:44s} {m_speed:8.2f}× {step_us:13.0f} {_cpus(long)} {long.final_alt_m:6.2f}{mark}")
+        print(f"{label:52s} {m_speed:8.2f}× {step_us:13.0f} {_cpus(long)} {long.final_alt_m:6.2f}{mark}")
     verdict = "meets" if speed >= TARGET_LOCKSTEP_X else "MISSES"
     print(
         f"target ≥ {TARGET_LOCKSTEP_X:g}× ({4000 / TARGET_LOCKSTEP_X:.0f} µs per 4 ms step), "
