@@ -103,6 +103,19 @@ def spawn(args: list[str], name: str) -> Proc:
 PAIR_CPU = runtime.lockstep_cpu()
 
 
+def wall_client_params(out_dir: Path) -> tuple[str, ...]:
+    """``--params`` for an autopilot that a wall-clock client (MAVSDK, MAVProxy, a test) commands in lockstep.
+
+    Such a client waits in wall time (an armed state arrives with the 1 Hz heartbeat, MAVProxy reads its
+    stdin) while lockstep runs ~15-30x faster, so PX4's 10 s preflight auto-disarm (COM_DISARM_PRFLT)
+    would be a fraction of a second of the client's time. A minute of simulated time is given instead.
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / "wall-client-params.toml"
+    path.write_text("COM_DISARM_PRFLT = 60.0\n", encoding="utf-8")
+    return ("--params", str(path))
+
+
 def start_plant(out_dir: Path, *extra: str, frame: str = "x", cpu: int | None = PAIR_CPU) -> tuple[Proc, int]:
     """Plant on an ephemeral port with truth log and summary in ``out_dir``; returns (process, port)."""
     out_dir.mkdir(parents=True, exist_ok=True)

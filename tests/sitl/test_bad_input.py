@@ -33,7 +33,7 @@ from pymavlink.dialects.v10 import common as mavlink1
 from pymavlink.dialects.v20 import common as m2
 
 from autopilot.mavlink.codec import MavlinkCodec, MAVLinkMessage
-from tests.sitl.procs import Proc, start_autopilot, start_plant
+from tests.sitl.procs import Proc, start_autopilot, start_plant, wall_client_params
 
 pytestmark = pytest.mark.sitl
 
@@ -387,7 +387,9 @@ def _ready(msg: MAVLinkMessage) -> bool:
 def sitl(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Sitl]:
     out_dir: Path = tmp_path_factory.mktemp("bad_input")
     plant, port = start_plant(out_dir, "--seed", "5")
-    autopilot = start_autopilot(port, out_dir, "--gcs-port", "0", "--api-port", "0")
+    autopilot = start_autopilot(
+        port, out_dir, "--gcs-port", "0", "--api-port", "0", *wall_client_params(out_dir)
+    )
     gcs: Gcs | None = None
     try:
         _, line = autopilot.wait_line(r"gcs link on 127\.0\.0\.1:\d+", 60.0)
@@ -737,9 +739,17 @@ def test_arm_retransmit_and_reboot_while_armed(sitl: Sitl) -> None:
         assert armed.custom_mode == _AUTO_LOITER
         again = gcs.command(m2.MAV_CMD_COMPONENT_ARM_DISARM, 1, NAN, NAN, NAN, NAN, NAN, NAN, confirmation=1)
         assert again.result == ACCEPTED, again.describe()
-        assert [m.get_type() for m in again.msgs if m.get_type() in ("COMMAND_ACK", "STATUSTEXT")] == [
-            "COMMAND_ACK"
-        ], again.msgs
+        # the first arm's own "Armed" event (INFO, broadcast at the next position-loop tick) may arrive in
+        # this window; what must not come is a second execution or a refusal
+        replies = [
+            m
+            for m in again.msgs
+            if m.get_type() == "COMMAND_ACK"
+            or (m.get_type() == "STATUSTEXT" and m.text.rstrip("\x00") != "Armed")
+        ]
+        assert [m.get_type() for m in replies] == ["COMMAND_ACK"], [
+            (m.get_type(), getattr(m, "text", None)) for m in again.msgs
+        ]
         assert gcs.state() == armed
         # B8: reboot while armed → DENIED, still armed
         for p1 in (1, 2):

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.sitl.procs import Proc, start_autopilot, start_plant
+from tests.sitl.procs import Proc, start_autopilot, start_plant, wall_client_params
 
 pytestmark = pytest.mark.sitl
 
@@ -149,7 +149,15 @@ def session(tmp_path: Path) -> Iterator[Session]:
     procs = [plant]
     mavproxy = None
     try:
-        ap = start_autopilot(port, tmp_path / "sitl", "--gcs-port", "0", "--api-port", "0")
+        ap = start_autopilot(
+            port,
+            tmp_path / "sitl",
+            "--gcs-port",
+            "0",
+            "--api-port",
+            "0",
+            *wall_client_params(tmp_path / "sitl"),
+        )
         procs.insert(0, ap)
         _, line = ap.wait_line(r"gcs link on 127\.0\.0\.1:\d+", 60.0)
         gcs_port = int(line.split("gcs link on 127.0.0.1:")[1].split(",")[0])

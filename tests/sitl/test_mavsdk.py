@@ -18,7 +18,7 @@ from mavsdk.asyncio.plugins.offboard import Attitude, OffboardAsync, PositionNed
 from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
-from tests.sitl.procs import Proc, read_csv, start_autopilot, start_plant
+from tests.sitl.procs import Proc, read_csv, start_autopilot, start_plant, wall_client_params
 
 pytestmark = pytest.mark.sitl
 
@@ -33,12 +33,8 @@ class Sitl:
 
 def start_vehicle(out_dir: Path, frame: str, seed: int = 2) -> Sitl:
     plant, port = start_plant(out_dir, "--seed", str(seed), frame=frame)
-    # MAVSDK waits in wall time (an armed-state update comes with the 1 Hz heartbeat) while lockstep runs
-    # ~20x faster: PX4's 10 s preflight auto-disarm would be 0.5 s of wall time. A minute is given instead.
-    params = out_dir / "params.toml"
-    params.write_text("COM_DISARM_PRFLT = 60.0\n", encoding="utf-8")
     ap = start_autopilot(
-        port, out_dir, "--gcs-port", "0", "--api-port", "0", "--params", str(params), frame=frame
+        port, out_dir, "--gcs-port", "0", "--api-port", "0", *wall_client_params(out_dir), frame=frame
     )
     _, line = ap.wait_line(r"api link on 127\.0\.0\.1:\d+", 60.0)
     api_port = int(line.split("api link on 127.0.0.1:")[1].split(",")[0])
