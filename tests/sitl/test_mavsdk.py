@@ -179,6 +179,9 @@ async def test_mission_upload_download_fly_rtl(sitl: Sitl) -> None:
         await action.takeoff()
         await first(telemetry.subscribe_position(), lambda p: abs(p.relative_altitude_m - 8.0) < 0.3, 60.0)
         closest = [math.inf] * len(targets)
+        # streams are paced in wall time: at ~20x lockstep the default 10 Hz position is one sample per
+        # ~2 s of flight, too sparse to see a 1 m acceptance radius; 200 Hz gives one per ~0.4 m at 4 m/s
+        await telemetry.set_rate_position(200.0)
 
         async def track() -> None:
             async for p in telemetry.subscribe_position():
