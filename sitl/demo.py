@@ -65,6 +65,9 @@ async def fly_survey(api_port: int, out: Track) -> None:
         if system is None:
             raise RuntimeError("no autopilot answered on the API link")
         telemetry, action, mission = TelemetryAsync(system), ActionAsync(system), MissionAsync(system)
+        # stream rates are wall-clock rates: in fast lockstep the default 10 Hz would sample the track
+        # every few metres; 200 Hz keeps the tracking-error figure honest
+        await telemetry.set_rate_position(200.0)
         print("connected; waiting for a healthy estimate ...", flush=True)
         async with asyncio.timeout(90.0):
             async for ok in telemetry.subscribe_health_all_ok():
