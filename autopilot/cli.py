@@ -138,18 +138,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         help="parameters persist here across restarts (loaded at start, saved on every change)",
     )
-    ap.add_argument(
-        "--busy-poll-us",
-        type=int,
-        default=0,
-        help="lockstep: poll the simulator socket this long after a tick before sleeping (default 0)",
-    )
-    ap.add_argument("--cpu", type=int, help="pin the process to this CPU (see autopilot.runtime)")
-    ap.add_argument(
-        "--event-loop",
-        choices=runtime.EVENT_LOOPS,
-        default=runtime.DEFAULT_EVENT_LOOP,
-        help=f"(default {runtime.DEFAULT_EVENT_LOOP})",
+    runtime.add_process_arguments(
+        ap, busy_poll_help="lockstep: poll the simulator socket this long after a tick before sleeping"
     )
     ap.add_argument("-v", "--verbose", action="store_true")
     return ap
@@ -175,8 +165,10 @@ def config_from_args(args: argparse.Namespace) -> AppConfig:
         script = parse_script(args.script) if args.script else None
     except ScriptError as exc:
         raise CliError(f"--script: {exc}") from exc
-    if not 0 <= args.busy_poll_us <= 100_000:
-        raise CliError("--busy-poll-us must be in 0..100000")
+    try:
+        runtime.check_busy_poll_us(args.busy_poll_us)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
     if args.duration is not None and not args.duration > 0:
         raise CliError("--duration must be > 0")
     return AppConfig(

@@ -18,6 +18,7 @@
 
 from __future__ import annotations
 
+import argparse
 import asyncio
 import gc
 import importlib.util
@@ -107,3 +108,24 @@ def tune_gc() -> None:
     gc.collect()
     gc.freeze()
     gc.set_threshold(50_000, 50, 100)
+
+
+BUSY_POLL_MAX_US = 100_000
+
+
+def add_process_arguments(ap: argparse.ArgumentParser, *, busy_poll_help: str) -> None:
+    """``--busy-poll-us``, ``--cpu`` and ``--event-loop``: the options both programs share."""
+    ap.add_argument("--busy-poll-us", type=int, default=0, help=f"{busy_poll_help} (default 0)")
+    ap.add_argument("--cpu", type=int, help="pin the process to this CPU (see autopilot.runtime)")
+    ap.add_argument(
+        "--event-loop",
+        choices=EVENT_LOOPS,
+        default=DEFAULT_EVENT_LOOP,
+        help=f"(default {DEFAULT_EVENT_LOOP})",
+    )
+
+
+def check_busy_poll_us(value: int) -> None:
+    """Raises ValueError unless ``value`` is a busy-poll budget the programs accept [µs]."""
+    if not 0 <= value <= BUSY_POLL_MAX_US:
+        raise ValueError(f"--busy-poll-us must be in 0..{BUSY_POLL_MAX_US}")

@@ -60,18 +60,9 @@ def build_parser() -> argparse.ArgumentParser:
     plant.add_argument("--step-us", type=int, default=4000, help="lockstep step [µs] (default 4000 = 250 Hz)")
     plant.add_argument("--truth-log", type=Path, help="CSV of the ground-truth trajectory, written at exit")
     plant.add_argument("--summary-json", type=Path, help="JSON of the plant's counters, written at exit")
-    plant.add_argument(
-        "--busy-poll-us",
-        type=int,
-        default=0,
-        help="lockstep: poll the socket this long for the controller's answer before sleeping (default 0)",
-    )
-    plant.add_argument("--cpu", type=int, help="pin the process to this CPU (see autopilot.runtime)")
-    plant.add_argument(
-        "--event-loop",
-        choices=runtime.EVENT_LOOPS,
-        default=runtime.DEFAULT_EVENT_LOOP,
-        help=f"(default {runtime.DEFAULT_EVENT_LOOP})",
+    runtime.add_process_arguments(
+        plant,
+        busy_poll_help="lockstep: poll the socket this long for the controller's answer before sleeping",
     )
     run = sub.add_parser("run", help="start the plant and the autopilot together")
     _add_common(run)
@@ -109,8 +100,10 @@ def plant_config(args: argparse.Namespace) -> PlantConfig:
         raise CliError("--speed-factor must be >= 0")
     if args.step_us < 500 or args.step_us > 20000:
         raise CliError("--step-us must be in 500..20000")
-    if not 0 <= args.busy_poll_us <= 100_000:
-        raise CliError("--busy-poll-us must be in 0..100000")
+    try:
+        runtime.check_busy_poll_us(args.busy_poll_us)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
     port = args.port if args.port is not None else 4560 + args.instance
     if not 0 <= port < 65536:
         raise CliError("--port out of range")

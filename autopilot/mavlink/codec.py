@@ -52,16 +52,6 @@ def _single_v2_frame(data: bytes) -> bool:
     return len(data) == expected
 
 
-def peek_msgid(data: bytes) -> int | None:
-    """Message id of a datagram holding exactly one MAVLink 2 frame, without decoding (None otherwise).
-
-    Lets a link skip decoding messages nobody reads right now (they are decoded when read).
-    """
-    if not _single_v2_frame(data):
-        return None
-    return data[7] | (data[8] << 8) | (data[9] << 16)
-
-
 _V2_HEADER = struct.Struct("<BBBBBBBHB")
 _CRC = struct.Struct("<H")
 

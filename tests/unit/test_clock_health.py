@@ -44,20 +44,9 @@ async def test_lockstep_refuses_going_back_and_reset_fails_sleepers() -> None:
     assert clock.now_us() == 0
 
 
-async def test_wall_clock_sleeps_until_the_deadline() -> None:
-    clock = WallClock()
-    try:
-        for _ in range(20):
-            deadline = clock.now_us() + 2000
-            await clock.sleep_until(deadline)
-            assert clock.now_us() >= deadline
-    finally:
-        clock.close()
-
-
-@pytest.mark.parametrize("spin_us", [300, 5000])
-async def test_wall_clock_spinning_never_returns_early(spin_us: int) -> None:
-    """With a spin margin (shorter or longer than the sleep) the deadline still bounds the return."""
+@pytest.mark.parametrize("spin_us", [0, 300, 5000])
+async def test_wall_clock_sleeps_until_the_deadline(spin_us: int) -> None:
+    """With or without a spin margin (shorter or longer than the sleep), never back before the deadline."""
     clock = WallClock(spin_us=spin_us)
     try:
         for _ in range(20):
@@ -66,6 +55,9 @@ async def test_wall_clock_spinning_never_returns_early(spin_us: int) -> None:
             assert clock.now_us() >= deadline
     finally:
         clock.close()
+
+
+def test_wall_clock_refuses_a_negative_spin() -> None:
     with pytest.raises(ValueError, match="spin_us"):
         WallClock(spin_us=-1)
 
