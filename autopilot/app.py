@@ -156,11 +156,18 @@ class FlightController:
         self.codec = MavlinkCodec(1 + config.instance, 1)
         self.estimator = Estimator()
         self.cascade = Cascade(config.vehicle, p)
-        self.clock: LockstepClock | WallClock = (
-            LockstepClock() if config.lockstep else WallClock(spin_us=p.get_int("LOOP_SPIN_US"))
-        )
         self.att_hz = p.get_int("LOOP_ATT_HZ")
         self.period_us = round(1e6 / self.att_hz)
+        # the early wake-up adapts to the timer delays of this machine, up to a whole period (then the
+        # loop no longer sleeps at all; see autopilot.clock.SpinMargin)
+        self.clock: LockstepClock | WallClock = (
+            LockstepClock()
+            if config.lockstep
+            else WallClock(
+                spin_us=p.get_int("LOOP_SPIN_US"),
+                spin_max_us=min(p.get_int("LOOP_SPIN_MAX_US"), self.period_us),
+            )
+        )
         self.pos_every = max(1, round(self.att_hz / p.get_int("LOOP_POS_HZ")))
         self.health = LoopHealth(self.period_us)
         self.counters = SimLinkCounters()
@@ -723,6 +730,8 @@ class FlightController:
             "codec": asdict(self.codec.stats),
             "estimator_origin": self.estimator.origin_lla,
             "ground_truth_mode": self.config.ground_truth,
+            # wall clock: how early the loop wakes before a tick at the end of the run [µs]
+            "spin_margin_us": self.clock.spin.margin_us if isinstance(self.clock, WallClock) else None,
             # process CPU and wall seconds from the first simulator sample to the end of the run
             "run_cpu_s": time.process_time() - self._cpu_t0[0] if self._cpu_t0 else 0.0,
             "run_wall_s": time.monotonic() - self._cpu_t0[1] if self._cpu_t0 else 0.0,

@@ -121,22 +121,91 @@ def _load_timerfd() -> tuple[object, object] | None:
     return create, settime
 
 
+class SpinMargin:
+    """How early a sleeper should wake so that the timer's wake-up delay is covered, learnt from the
+    delays actually seen.
+
+    The margin is the ``quantile`` of the last ``window`` wake-up delays plus ``headroom_us``, held
+    within [``min_us``, ``max_us``] and recomputed every ``window // 4`` samples: a burst of late
+    wake-ups widens it within two seconds at 250 Hz, and it narrows again once they have left the window.
+
+    Why adaptive: on the project's 2-vCPU test VM a timerfd wake-up of a halted vCPU is late by
+    100-200 µs at the median, but 0.5-1 % of them are late by 1-10 ms, depending on the host's load
+    (a loop that never sleeps sees no such stalls: p99 15-45 µs). A fixed margin is either too short
+    there or wastes CPU on a machine that wakes on time. The defaults cover 99.8 % of the last 2000
+    wake-ups (8 s at 250 Hz).
+    """
+
+    __slots__ = ("_count", "_delays", "_i", "headroom_us", "margin_us", "max_us", "min_us", "quantile")
+
+    def __init__(
+        self,
+        min_us: int,
+        max_us: int,
+        *,
+        window: int = 2000,
+        quantile: float = 0.998,
+        headroom_us: int = 100,
+    ) -> None:
+        """Args:
+        min_us: smallest margin [µs] (also the start value).
+        max_us: largest margin [µs]; ``max_us <= min_us`` fixes the margin at ``min_us``.
+        window: number of recent wake-up delays the quantile is taken over.
+        quantile: fraction of those delays the margin covers, in (0, 1].
+        headroom_us: added to the quantile [µs].
+
+        Raises:
+            ValueError: a negative bound or headroom, a window under 4, a quantile outside (0, 1].
+        """
+        if min_us < 0 or max_us < 0 or headroom_us < 0:
+            raise ValueError("spin margins and headroom must be >= 0 µs")
+        if window < 4:
+            raise ValueError(f"window must be at least 4 samples, got {window}")
+        if not 0.0 < quantile <= 1.0:
+            raise ValueError(f"quantile must be in (0, 1], got {quantile}")
+        self.min_us = min_us
+        self.max_us = max(min_us, max_us)
+        self.quantile = quantile
+        self.headroom_us = headroom_us
+        self.margin_us = min_us
+        self._delays = [0] * window
+        self._i = 0
+        self._count = 0
+
+    def record(self, delay_us: int) -> None:
+        """One wake-up's delay [µs]: when the sleeper ran minus when it asked to be woken."""
+        if self.max_us == self.min_us:
+            return
+        delays = self._delays
+        n = len(delays)
+        delays[self._i] = delay_us
+        self._i = (self._i + 1) % n
+        self._count += 1
+        if self._count % (n // 4) == 0:
+            seen = delays if self._count >= n else delays[: self._count]
+            k = len(seen) - 1 - int(self.quantile * (len(seen) - 1))  # rank from the top
+            q = heapq.nlargest(k + 1, seen)[-1]
+            self.margin_us = min(self.max_us, max(self.min_us, q + self.headroom_us))
+
+
 class WallClock:
     """``CLOCK_MONOTONIC`` with precise sleeping through a ``timerfd`` (Linux) registered with asyncio."""
 
-    __slots__ = ("_busy", "_fd", "_settime", "precise", "spin_us")
+    __slots__ = ("_busy", "_fd", "_settime", "precise", "spin")
 
-    def __init__(self, *, use_timerfd: bool = True, spin_us: int = 0) -> None:
+    def __init__(self, *, use_timerfd: bool = True, spin_us: int = 0, spin_max_us: int = 0) -> None:
         """Args:
         use_timerfd: sleep on a timerfd (Linux); False: plain ``asyncio.sleep``.
-        spin_us: wake this long before each deadline and wait the rest actively [µs]. A virtual CPU
-            that halts when idle takes ~100 µs (and now and then several hundred) to be woken by the
-            host; the last ``spin_us`` before a deadline are spent polling the clock instead, so the
-            tick starts on time at the cost of up to ``spin_us`` CPU per tick (0: never spin).
+        spin_us: wake at least this long before each deadline and wait the rest actively [µs]. A
+            virtual CPU that halts when idle takes ~100 µs (and now and then milliseconds) to be woken
+            by the host; the last part before a deadline is spent polling the clock instead, so the
+            tick starts on time at the cost of that much CPU per tick (0: never spin).
+        spin_max_us: let the margin grow up to this [µs] to cover the wake-up delays this machine
+            shows (:class:`SpinMargin`); at most ``spin_us``: a fixed margin.
         """
-        if spin_us < 0:
-            raise ValueError(f"spin_us must be >= 0, got {spin_us}")
-        self.spin_us = spin_us
+        if spin_us < 0 or spin_max_us < 0:
+            raise ValueError(f"spin_us and spin_max_us must be >= 0, got {spin_us}, {spin_max_us}")
+        self.spin = SpinMargin(spin_us, spin_max_us)
         self._busy = False
         self._fd = -1
         self._settime: object = None
@@ -176,14 +245,18 @@ class WallClock:
             return
         if self._busy:
             raise RuntimeError("WallClock.sleep_until is already in use by another task")
-        wake_us = deadline_us - self.spin_us
+        spin = self.spin
+        wake_us = deadline_us - spin.margin_us
         if wake_us > self.now_us():
             await self._sleep_timerfd(loop, wake_us)
-        if self.spin_us:
+            spin.record(self.now_us() - wake_us)
+        if spin.margin_us:
+            # poll the clock, but through the event loop, so datagrams that arrive meanwhile are read
+            # (a margin of a whole period would otherwise starve every other task)
             now = time.monotonic_ns
             deadline_ns = deadline_us * 1000
             while now() < deadline_ns:
-                pass
+                await asyncio.sleep(0)
 
     async def _sleep_timerfd(self, loop: asyncio.AbstractEventLoop, deadline_us: int) -> None:
         spec = _TimerSpec(0, 0, deadline_us // 1_000_000, (deadline_us % 1_000_000) * 1000)

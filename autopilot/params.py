@@ -236,10 +236,20 @@ PARAMS: tuple[ParamDef, ...] = (
         "LOOP_SPIN_US",
         300,
         0,
-        2000,
+        10000,
         "us",
         _LOOP,
-        "Wall-clock mode: wake this long before each tick and wait the rest actively (0: never).",
+        "Wall-clock mode: wake at least this long before each tick and wait the rest actively (0: never).",
+    ),
+    _i(
+        "LOOP_SPIN_MAX_US",
+        4000,
+        0,
+        10000,
+        "us",
+        _LOOP,
+        "Wall-clock mode: the early wake-up may grow to this (at most one period) to cover the timer "
+        "delays seen (at most LOOP_SPIN_US: fixed).",
     ),
 )
 

@@ -23,7 +23,9 @@ import asyncio
 import gc
 import importlib.util
 import os
+import time
 from collections.abc import Coroutine
+from pathlib import Path
 from typing import Any, TypeVar
 
 T = TypeVar("T")
@@ -72,6 +74,49 @@ def busy_pair_cpus() -> tuple[int, int] | None:
     """(plant CPU, autopilot CPU) for a busy-polling pair: the last two allowed CPUs (None if only one)."""
     cpus = allowed_cpus()
     return (cpus[-2], cpus[-1]) if len(cpus) >= 2 else None
+
+
+IDLE_SAMPLE_S = 0.25  # how long the CPUs are watched before a pair is placed [s]
+IDLE_MAX_BUSY = 0.10  # a CPU busier than this fraction of the sample is not idle
+
+
+def _cpu_times() -> dict[int, tuple[int, int]]:
+    """(idle + iowait, total) jiffies per CPU from ``/proc/stat`` (empty where there is none)."""
+    out: dict[int, tuple[int, int]] = {}
+    try:
+        lines = Path("/proc/stat").read_text(encoding="ascii").splitlines()
+    except OSError:
+        return out
+    for line in lines:
+        name, *fields = line.split()
+        if name.startswith("cpu") and name[3:].isdigit():
+            values = [int(v) for v in fields[:8]]
+            out[int(name[3:])] = (values[3] + values[4], sum(values))
+    return out
+
+
+def idle_busy_pair(
+    sample_s: float = IDLE_SAMPLE_S, max_busy: float = IDLE_MAX_BUSY
+) -> tuple[int, int] | None:
+    """The busy-poll pair (:func:`busy_pair_cpus`) if both CPUs stay idle over ``sample_s``, else None.
+
+    Busy polling only pays when the two CPUs are free: with another busy process on one of them the
+    pair falls to a third of the one-CPU speed (see the module docstring).
+    """
+    pair = busy_pair_cpus()
+    if pair is None:
+        return None
+    before = _cpu_times()
+    time.sleep(sample_s)
+    after = _cpu_times()
+    for cpu in pair:
+        if cpu not in before or cpu not in after:
+            return None
+        idle = after[cpu][0] - before[cpu][0]
+        total = after[cpu][1] - before[cpu][1]
+        if total <= 0 or 1.0 - idle / total > max_busy:
+            return None
+    return pair
 
 
 def pair_cpu(choice: str, *, lockstep: bool) -> int | None:

@@ -74,12 +74,15 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--cpu",
         default="auto",
-        help="CPU for both processes: auto (one shared CPU in lockstep), none, or a number (default auto)",
+        help=(
+            "CPU for both processes: auto (lockstep: one CPU each, busy-polling, when two CPUs are idle, "
+            "else one shared CPU; real time: unpinned), none, or a number (default auto)"
+        ),
     )
     run.add_argument(
         "--busy-poll",
         action="store_true",
-        help="lockstep: one CPU each, both busy-poll their sockets (fastest, keeps two CPUs busy)",
+        help="lockstep: one CPU each, both busy-poll their sockets, even if the CPUs are not idle",
     )
     demo = sub.add_parser("demo", help="the main job: fly a MAVSDK survey in SITL and print a summary")
     add_demo_arguments(demo)
@@ -131,13 +134,20 @@ async def _run_both(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise CliError(f"--cpu: {exc}") from None
     busy: tuple[int, int] | None = None
+    lockstep = args.speed_factor == 0.0
     if args.busy_poll:
-        if args.speed_factor != 0.0:
+        if not lockstep:
             raise CliError("--busy-poll is for lockstep (speed factor 0)")
         busy = runtime.busy_pair_cpus()
         if busy is None:
             raise CliError("--busy-poll needs two CPUs")
+    elif args.cpu == "auto" and lockstep:
+        busy = runtime.idle_busy_pair()  # the fastest placement, but only on two free CPUs
+    if busy is not None:
         cpu = None
+        print(f"lockstep: plant on CPU {busy[0]}, autopilot on CPU {busy[1]}, both busy-polling", flush=True)
+    elif lockstep and cpu is not None:
+        print(f"lockstep: plant and autopilot share CPU {cpu}", flush=True)
     pair = await start_pair(
         log_dir,
         cpu=cpu,

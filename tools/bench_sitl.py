@@ -1,7 +1,7 @@
 """Benchmark of the two-process SITL: lockstep closed-loop speed and real-time loop health.
 
 Run: ``python tools/bench_sitl.py [--lockstep-seconds S] [--realtime-seconds D] [--frame x|+]
-[--setups one-cpu,one-cpu-asyncio,unpinned,two-cpu-busy] [--json FILE]``
+[--setups two-cpu-busy,one-cpu,one-cpu-asyncio,unpinned] [--json FILE]``
 
 Both figures come from real runs of the two console programs, ``python -m sitl.cli plant`` and
 ``python -m autopilot.cli``, talking UDP on 127.0.0.1, printed side by side with their targets.
@@ -19,15 +19,20 @@ S < 30) and a long one (S s); the reported speed is the *marginal* one,
 the window (UDP handshake, estimator start, first-call warm-up). Each single run's own ratio is shown too.
 
 **Setups.** The lockstep figure is measured for several ways of running the same pair, side by side
-(``--setups``; the first is the one held to the target): ``one-cpu`` both processes pinned to one CPU
-with the uvloop event loop, what ``sitl run`` does by default in lockstep; ``one-cpu-asyncio`` the same
-on plain asyncio's loop; ``unpinned`` left to the scheduler (cross-core wake-ups); ``two-cpu-busy``
-one CPU each with ``--busy-poll-us 2000`` (each process polls its socket instead of sleeping, so no
-wake-up latency, at the price of two busy cores). ``autopilot.runtime`` explains the choice.
+(``--setups``; the first is the one held to the target): ``two-cpu-busy`` one CPU each with
+``--busy-poll-us 2000`` (each process polls its socket instead of sleeping, so no wake-up latency, at
+the price of two busy cores), what ``sitl run`` does in lockstep when two CPUs are idle, as on this
+benchmark's otherwise idle machine; ``one-cpu`` both processes pinned to one CPU with the uvloop event
+loop, what it does otherwise; ``one-cpu-asyncio`` the same on plain asyncio's loop; ``unpinned`` left
+to the scheduler (cross-core wake-ups). ``autopilot.runtime`` explains the choice.
 
 **Real time** (plant ``--speed-factor 1`` with ``--step-us`` = one control period; autopilot
 ``--clock wall --rate R`` for D simulated ≈ wall seconds, hovering at 10 m): tick lateness p50/p99/max and
-overruns/stalls come from the autopilot's summary.json (``loop_health``).
+overruns/stalls come from the autopilot's summary.json (``loop_health``), with the clock's final early
+wake-up margin (``autopilot.clock.SpinMargin``). Rows: 250 and 500 Hz with the default parameters, and
+250 Hz with ``LOOP_SPIN_US = 4000`` (a whole period: the loop never sleeps). The last row, the *timer
+floor*, runs the same clock with the default settings in the benchmark's own process with no work at all,
+to show what the machine's timers allow.
 
 **CPU use** of each process is (user + system CPU seconds) / wall seconds over the same window as above,
 read from ``/proc/<pid>/stat`` at the two marker lines (so start-up and log writing are excluded). Should
@@ -233,6 +238,7 @@ class RunResult:
     loop_health: dict[str, Any]
     plant: dict[str, Any]
     autopilot_exit_reason: str
+    spin_margin_us: int | None = None
 
     @property
     def speed_x(self) -> float:
@@ -268,6 +274,7 @@ class Setup:
     autopilot_cpu: int | None
     event_loop: str
     busy_poll_us: int = 0
+    params_toml: str = ""  # parameter values given to the autopilot (``--params``)
 
     def args(self, who: str) -> list[str]:
         """Command-line options of ``who`` ("plant" or "autopilot") for this setup."""
@@ -277,22 +284,22 @@ class Setup:
 
 
 def lockstep_setups() -> dict[str, Setup]:
-    """The lockstep setups the benchmark knows; ``one-cpu`` is what ``sitl run`` does by default."""
+    """The lockstep setups the benchmark knows, in ``sitl run``'s order of preference: on two idle CPUs
+    it busy-polls (``two-cpu-busy``), otherwise both share one CPU (``one-cpu``)."""
     one = runtime.lockstep_cpu()
     busy = runtime.busy_pair_cpus()
-    setups = {
-        "one-cpu": Setup(f"one CPU ({one}), uvloop [sitl run default]", one, one, "uvloop"),
-        "one-cpu-asyncio": Setup(f"one CPU ({one}), asyncio loop", one, one, "asyncio"),
-        "unpinned": Setup("unpinned, uvloop", None, None, "uvloop"),
-    }
+    setups: dict[str, Setup] = {}
     if busy is not None:
         setups["two-cpu-busy"] = Setup(
-            f"CPUs {busy[0]}/{busy[1]}, uvloop, busy-poll [sitl run --busy-poll]",
+            f"CPUs {busy[0]}/{busy[1]}, busy-poll [sitl run, 2 idle CPUs]",
             busy[0],
             busy[1],
             "uvloop",
             runtime.BUSY_POLL_US,
         )
+    setups["one-cpu"] = Setup(f"one CPU ({one}) [sitl run, CPUs not idle]", one, one, "uvloop")
+    setups["one-cpu-asyncio"] = Setup(f"one CPU ({one}), asyncio loop", one, one, "asyncio")
+    setups["unpinned"] = Setup("unpinned, uvloop", None, None, "uvloop")
     return setups
 
 
@@ -330,6 +337,10 @@ def run_pair(
         str(plant_json),
         *(setup.args("plant") if setup is not None else []),
     ]
+    ap_params: list[str] = []
+    if setup is not None and setup.params_toml:
+        (log_dir / "params.toml").write_text(setup.params_toml, encoding="utf-8")
+        ap_params = ["--params", str(log_dir / "params.toml")]
     flight_timeout_s = 30.0 + (1.5 * duration_s if realtime else 3.0 * duration_s)
     with children() as kids:
         plant = Child("plant", plant_cmd)
@@ -363,6 +374,7 @@ def run_pair(
             "--log-dir",
             str(log_dir),
             *(setup.args("autopilot") if setup is not None else []),
+            *ap_params,
         ]
         pids: dict[str, int] = {"plant": plant.pid}
 
@@ -417,6 +429,7 @@ def run_pair(
         loop_health=dict(summary["loop_health"]),
         plant=plant_summary,
         autopilot_exit_reason=exit_reason,
+        spin_margin_us=summary.get("spin_margin_us"),
     )
 
 
@@ -433,6 +446,55 @@ def _per_step_us(r: RunResult) -> dict[str, float]:
     wall = r.wall_s / ticks * 1e6
     plant, ap = r.cpu_plant * wall, r.cpu_autopilot * wall
     return {"wall": wall, "plant_cpu": plant, "autopilot_cpu": ap}
+
+
+@dataclass(frozen=True, slots=True)
+class RealtimeCase:
+    """One real-time row: a loop rate and the autopilot's parameter values."""
+
+    label: str
+    rate_hz: int
+    params_toml: str = ""
+
+
+def realtime_cases() -> list[RealtimeCase]:
+    """Default clock at 250 and 500 Hz, and 250 Hz with a margin of a whole period (never sleeps)."""
+    return [
+        RealtimeCase("250 Hz, default (adaptive spin)", 250),
+        RealtimeCase("500 Hz, default (adaptive spin)", 500),
+        RealtimeCase("250 Hz, LOOP_SPIN_US=4000 (no sleep)", 250, "LOOP_SPIN_US = 4000\n"),
+    ]
+
+
+def timer_floor(rate_hz: int, seconds: float) -> tuple[dict[str, Any], float, int]:
+    """The same WallClock with the default spin settings, in this process, with no work per tick.
+
+    Shows what this machine's timers allow before any flight code runs: (loop health, CPU, final margin).
+    """
+    from autopilot.clock import WallClock  # noqa: PLC0415 - only for this measurement
+    from autopilot.health import LoopHealth  # noqa: PLC0415
+    from autopilot.params import PARAMS_BY_NAME  # noqa: PLC0415
+
+    period_us = round(1e6 / rate_hz)
+    spin_us = round(PARAMS_BY_NAME["LOOP_SPIN_US"].default)
+    spin_max_us = min(round(PARAMS_BY_NAME["LOOP_SPIN_MAX_US"].default), period_us)
+
+    async def loop() -> tuple[dict[str, Any], float, int]:
+        clock = WallClock(spin_us=spin_us, spin_max_us=spin_max_us)
+        health = LoopHealth(period_us)
+        try:
+            cpu0, t0 = time.process_time(), time.monotonic()
+            next_us = clock.now_us() + period_us
+            for _ in range(round(seconds * rate_hz)):
+                await clock.sleep_until(next_us)
+                health.record(next_us, clock.now_us())
+                next_us += period_us
+            cpu = (time.process_time() - cpu0) / (time.monotonic() - t0)
+            return asdict(health.report()), cpu, clock.spin.margin_us
+        finally:
+            clock.close()
+
+    return runtime.run(loop())
 
 
 def _on_sigterm(signum: int, frame: FrameType | None) -> None:  # noqa: ARG001 - signal handler signature
@@ -483,7 +545,19 @@ def main(argv: list[str] | None = None) -> int:
                 ]
                 for name in chosen
             }
-            rt = [run_pair(args.frame, rt_s, realtime=True, rate_hz=r, workdir=work) for r in (250, 500)]
+            cases = realtime_cases()
+            rt = [
+                run_pair(
+                    args.frame,
+                    rt_s,
+                    realtime=True,
+                    rate_hz=case.rate_hz,
+                    workdir=work,
+                    setup=Setup(case.label, None, None, runtime.DEFAULT_EVENT_LOOP, 0, case.params_toml),
+                )
+                for case in cases
+            ]
+            floor_health, floor_cpu, floor_margin = timer_floor(250, rt_s)
     except BenchError as exc:
         print(f"bench_sitl: {exc}", file=sys.stderr)
         return 1
@@ -537,15 +611,16 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print(f"real time: plant speed factor 1, autopilot wall clock (timerfd), hover {rt_s:g} s")
     print(
-        f"{'rate':6s} {'ticks':>6s} {'p50 µs':>7s} {'p99 µs':>7s} {'max µs':>8s} {'overruns':>8s} "
-        f"{'stalls':>6s} {'CPU plant':>10s} {'CPU ap':>8s} {'alt m':>6s}  target"
+        f"{'case':38s} {'ticks':>6s} {'p50 µs':>7s} {'p99 µs':>7s} {'max µs':>8s} {'overruns':>8s} "
+        f"{'stalls':>6s} {'CPU plant':>10s} {'CPU ap':>8s} {'margin':>7s} {'alt m':>6s}  target"
     )
-    for r in rt:
+    for case, r in zip(cases, rt, strict=True):
         h = r.loop_health
+        margin = "?" if r.spin_margin_us is None else f"{r.spin_margin_us}"
         line = (
-            f"{f'{r.rate_hz} Hz':6s} {h['ticks']:6d} {h['late_p50_us']:7.0f} {h['late_p99_us']:7.0f} "
+            f"{case.label:38s} {h['ticks']:6d} {h['late_p50_us']:7.0f} {h['late_p99_us']:7.0f} "
             f"{h['late_max_us']:8.0f} {h['overruns']:8d} {h['stalls']:6d} "
-            f"{_cpus(r)} "
+            f"{_cpus(r)} {margin:>7s} "
             f"{r.final_alt_m:6.2f}"
         )
         if r.rate_hz == 250:
@@ -554,6 +629,13 @@ def main(argv: list[str] | None = None) -> int:
                 f"  p99 ≤ {TARGET_P99_US_250:g} µs, ratio {h['late_p99_us'] / TARGET_P99_US_250:.2f}  {ok}"
             )
         print(line)
+    fh = floor_health
+    print(
+        f"{'timer floor: clock only, no work, 250 Hz':38s} {fh['ticks']:6d} {fh['late_p50_us']:7.0f} "
+        f"{fh['late_p99_us']:7.0f} {fh['late_max_us']:8.0f} {fh['overruns']:8d} {fh['stalls']:6d} "
+        f"{'':>10s} {floor_cpu:8.2f} {floor_margin:7d}"
+    )
+    print("margin = how early the loop woke before a tick at the end of the run [µs] (autopilot.clock)")
     if any(r.cpu_autopilot_whole_life or r.cpu_plant_whole_life for r in (*ls, *rt)):
         print("* process gone before its exit line was read: whole-life CPU (incl. start-up) shown")
     print("CPU = (user + sys CPU s) / wall s over the autopilot's start→exit window; 1.00 = one core")
@@ -583,8 +665,9 @@ def main(argv: list[str] | None = None) -> int:
                 "meets_target": speed >= TARGET_LOCKSTEP_X,
                 "per_step_us_long_run": per_step,
             },
+            "timer_floor_250hz": {"loop_health": floor_health, "cpu": floor_cpu, "margin_us": floor_margin},
             "realtime": {
-                str(r.rate_hz): asdict(r)
+                case.label: asdict(r)
                 | (
                     {
                         "target_p99_us": TARGET_P99_US_250,
@@ -594,7 +677,7 @@ def main(argv: list[str] | None = None) -> int:
                     if r.rate_hz == 250
                     else {}
                 )
-                for r in rt
+                for case, r in zip(cases, rt, strict=True)
             },
         }
         args.json.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")

@@ -7,6 +7,8 @@ import random
 import re
 import signal
 import socket
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -311,6 +313,9 @@ def test_sitl_run_busy_poll_flies_on_two_cpus(tmp_path: Path) -> None:
         "sitl run",
     )
     try:
+        run.wait_line(
+            r"lockstep: plant on CPU \d+, autopilot on CPU \d+, both busy-polling", 60.0, stream="out"
+        )
         assert run.wait(120.0) == 0, run.text()
     finally:
         run.kill()
@@ -319,6 +324,28 @@ def test_sitl_run_busy_poll_flies_on_two_cpus(tmp_path: Path) -> None:
     summary = read_json(tmp_path / "summary.json")
     assert summary["exit_reason"] == "duration reached"
     assert summary["sim_link"]["sensor_messages"] >= 0.95 * 6.0 * 250
+
+
+@pytest.mark.skipif(len(runtime.allowed_cpus()) < 2, reason="busy polling needs two CPUs")
+def test_auto_placement_does_not_busy_poll_next_to_a_busy_process() -> None:
+    """`--cpu auto` busy-polls only on two idle CPUs: with a spinning process on one of them it shares one."""
+    pair = runtime.busy_pair_cpus()
+    assert pair is not None
+    spinner = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            f"import os; os.sched_setaffinity(0, {{{pair[1]}}}); print(flush=True)\nwhile True: pass",
+        ],
+        stdout=subprocess.PIPE,
+    )
+    try:
+        assert spinner.stdout is not None
+        spinner.stdout.readline()  # pinned and about to spin
+        assert runtime.idle_busy_pair(sample_s=0.3) is None
+    finally:
+        spinner.kill()
+        spinner.wait(10.0)
 
 
 @pytest.mark.parametrize(

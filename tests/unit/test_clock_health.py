@@ -6,7 +6,7 @@ import asyncio
 
 import pytest
 
-from autopilot.clock import ClockResetError, LockstepClock, WallClock
+from autopilot.clock import ClockResetError, LockstepClock, SpinMargin, WallClock
 from autopilot.health import LoopHealth
 
 
@@ -93,3 +93,74 @@ def test_loop_health_percentiles_overruns_and_stalls() -> None:
     assert r.late_max_us == 5000
     assert r.overruns == 1
     assert r.stalls == 1
+
+
+def test_spin_margin_grows_to_cover_the_delays_seen() -> None:
+    """Window 100, quantile 0.95: after 100 wake-ups of which 10 were 900 µs late, the margin covers them."""
+    spin = SpinMargin(300, 4000, window=100, quantile=0.95, headroom_us=50)
+    assert spin.margin_us == 300
+    for i in range(100):
+        spin.record(900 if i % 10 == 0 else 120)
+    assert spin.margin_us == 950
+
+
+def test_spin_margin_stays_within_its_bounds_and_narrows_again() -> None:
+    spin = SpinMargin(300, 2000, window=40, quantile=0.9, headroom_us=0)
+    for _ in range(40):
+        spin.record(10_000)  # far beyond the cap
+    assert spin.margin_us == 2000
+    for _ in range(40):
+        spin.record(50)  # the late ones have left the window: back to the floor, not below
+    assert spin.margin_us == 300
+
+
+def test_spin_margin_is_fixed_when_max_is_not_above_min() -> None:
+    spin = SpinMargin(300, 0, window=4)
+    for _ in range(20):
+        spin.record(5000)
+    assert spin.margin_us == 300
+
+
+def test_spin_margin_ignores_a_small_minority_of_outliers() -> None:
+    """Quantile 0.998 of 2000 (the defaults): three outliers in 2000 do not move the margin."""
+    spin = SpinMargin(300, 4000)
+    for i in range(2000):
+        spin.record(8000 if i in (5, 500, 1500) else 100)
+    assert spin.margin_us == 300
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"min_us": -1, "max_us": 0}, "must be >= 0"),
+        ({"min_us": 0, "max_us": 0, "headroom_us": -5}, "must be >= 0"),
+        ({"min_us": 0, "max_us": 0, "window": 3}, "window"),
+        ({"min_us": 0, "max_us": 0, "quantile": 0.0}, "quantile"),
+        ({"min_us": 0, "max_us": 0, "quantile": 1.5}, "quantile"),
+    ],
+)
+def test_spin_margin_refuses_bad_settings(kwargs: dict[str, float], match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        SpinMargin(**kwargs)  # type: ignore[arg-type]
+
+
+async def test_wall_clock_serves_other_tasks_while_it_spins() -> None:
+    """A margin longer than the sleep means polling the whole time; other tasks must still run."""
+    clock = WallClock(spin_us=50_000)
+    ticks = 0
+
+    async def other() -> None:
+        nonlocal ticks
+        while True:
+            ticks += 1
+            await asyncio.sleep(0)
+
+    task = asyncio.create_task(other())
+    try:
+        deadline = clock.now_us() + 20_000
+        await clock.sleep_until(deadline)
+        assert clock.now_us() >= deadline
+        assert ticks > 10
+    finally:
+        task.cancel()
+        clock.close()
