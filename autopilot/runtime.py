@@ -9,10 +9,12 @@
   Measured on the project's 2-vCPU test VM: a blocking-socket UDP round trip takes 76 µs across the two
   CPUs and 8 µs on one, and 27 µs across them when the receiver busy-polls. On one CPU the two Python
   processes evict each other's caches at every switch; across CPUs each sleeping process pays the
-  wake-up. ``tools/bench_sitl.py``, quiet machine: one CPU 17×, unpinned 9×, one CPU each with
-  busy polling 29× real time. Busy polling keeps both CPUs 100 % busy and slows everything else
-  on the machine (with a third busy process it fell to 6–9×), so ``sitl run`` pins both processes to
-  one CPU by default and busy-polls on two only when asked (``--busy-poll``); ``--cpu`` and
+  wake-up. ``tools/bench_sitl.py``, quiet machine: one CPU 14-18×, unpinned 8-11×, one CPU each with
+  busy polling 18-29× real time (the spread is the host's: the same setup differs by 1.5× from one
+  hour to the next). Busy polling keeps both CPUs 100 % busy and slows everything else on the machine
+  (with a third busy process it fell to 6-9×), so ``sitl run`` busy-polls on two CPUs only when both
+  were idle over a short sample at start (:func:`idle_busy_pair`), and otherwise pins both processes
+  to one CPU; ``--busy-poll`` forces the first, ``--cpu N`` the second. ``--cpu`` and
   ``--busy-poll-us`` do the same for processes started by hand.
 """
 

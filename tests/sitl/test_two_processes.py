@@ -262,6 +262,8 @@ def test_wall_clock_mode_flies_in_real_time(tmp_path: Path) -> None:
     health = read_json(tmp_path / "summary.json")["loop_health"]
     assert health["ticks"] >= 0.9 * 8.0 * 250
     assert health["late_p50_us"] < 1000.0
+    # the early wake-up margin stayed within LOOP_SPIN_US (300) and one period (LOOP_SPIN_MAX_US 4000)
+    assert 300 <= read_json(tmp_path / "summary.json")["spin_margin_us"] <= 4000
 
 
 def _children(pid: int) -> list[int]:
