@@ -614,8 +614,11 @@ class FlightController:
             self._tick(k, now_us)
             if self.ground is not None:
                 self.ground.poll_if_due()  # telemetry right after a tick, never just before one
-            if busy and self._busy_poll(now_us, busy):
-                await asyncio.sleep(0)  # the next sample is here: still let the other tasks run
+            if busy:
+                # the other tasks' turn comes now, while the plant steps, not between the next sample
+                # and the tick (the critical path of a lockstep step)
+                await asyncio.sleep(0)
+                self._busy_poll(now_us, busy)
             k += 1
             next_us += self.period_us
             if now_us - next_us > self.period_us:  # missed whole periods: resynchronise, don't burst

@@ -142,7 +142,7 @@ class PlantServer:
         self.state: PlantState = self.plant.initial_state()
         self._link = _Link()
         self._peer_known = asyncio.Event()
-        self._truth_rows: list[str] = []
+        self._truth_rows: list[tuple[float, ...]] = []  # formatted only at exit: off the lockstep path
         self._stopping = False
         self.bound_port: int | None = None
         self._sock: socket.socket | None = None
@@ -327,10 +327,14 @@ class PlantServer:
             link.answered = answered
             link.waiting_for_us = state.time_us
             self._publish(state)
+            yielded = False
             if cfg.busy_poll_us > 0 and controller_present and not answered.done():
+                # the event loop's turn comes now, while the controller computes, not between the
+                # answer and the next publish (which is the critical path of a lockstep step)
+                await asyncio.sleep(0)
+                yielded = True
                 self._busy_poll(answered, cfg.busy_poll_us)
             lockstep = link.last_actuator is None or link.last_actuator.lockstep
-            yielded = False
             if lockstep and controller_present and not answered.done():
                 yielded = True
                 # a bare future and one timer per step: asyncio.wait_for would create a task each step
@@ -358,10 +362,7 @@ class PlantServer:
             if cfg.truth_log is not None:
                 s = self.state
                 self._truth_rows.append(
-                    ",".join(
-                        repr(v)
-                        for v in (s.time_us, *s.pos_enu_m, *s.vel_enu_m_s, *s.q_enu_flu, *s.rate_flu_rad_s)
-                    )
+                    (s.time_us, *s.pos_enu_m, *s.vel_enu_m_s, *s.q_enu_flu, *s.rate_flu_rad_s)
                 )
             # pacing: real time while no lockstep controller is present, F × real time when asked
             factor = (
@@ -396,7 +397,8 @@ class PlantServer:
                     "r_rad_s",
                 )
             )
-            cfg.truth_log.write_text(header + "\n" + "\n".join(self._truth_rows) + "\n", encoding="utf-8")
+            rows = "\n".join(",".join(map(repr, row)) for row in self._truth_rows)
+            cfg.truth_log.write_text(header + "\n" + rows + "\n", encoding="utf-8")
         if cfg.summary_json is not None:
             stats = self.codec.stats
             summary = {
