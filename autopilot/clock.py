@@ -133,7 +133,11 @@ class SpinMargin:
     100-200 µs at the median, but 0.5-1 % of them are late by 1-10 ms, depending on the host's load
     (a loop that never sleeps sees no such stalls: p99 15-45 µs). A fixed margin is either too short
     there or wastes CPU on a machine that wakes on time. The defaults cover 99.8 % of the last 2000
-    wake-ups (8 s at 250 Hz).
+    wake-ups (8 s at 250 Hz). Once a full window asks for more than half of ``max_us``, the margin
+    goes to ``max_us``: on that VM the short sleep left over still stalled now and then (p99 0.9-1.4 ms
+    with a 3-3.6 ms margin at 250 Hz), never sleeping did not (p99 18-110 µs). With ``max_us`` one
+    period, as the autopilot sets it, the loop then polls for the rest of the run (no more wake-ups
+    to learn from): a machine that stalled like that once is not trusted again.
     """
 
     __slots__ = ("_count", "_delays", "_i", "headroom_us", "margin_us", "max_us", "min_us", "quantile")
@@ -185,7 +189,12 @@ class SpinMargin:
             seen = delays if self._count >= n else delays[: self._count]
             k = len(seen) - 1 - int(self.quantile * (len(seen) - 1))  # rank from the top
             q = heapq.nlargest(k + 1, seen)[-1]
-            self.margin_us = min(self.max_us, max(self.min_us, q + self.headroom_us))
+            margin = min(self.max_us, max(self.min_us, q + self.headroom_us))
+            if 2 * margin > self.max_us and self._count >= n:
+                # waking more than half the way early leaves a short sleep that still risks the stall
+                # it was meant to avoid: stop sleeping (a full window of evidence, not start-up noise)
+                margin = self.max_us
+            self.margin_us = margin
 
 
 class WallClock:

@@ -82,9 +82,10 @@ IDLE_SAMPLE_S = 0.25  # how long the CPUs are watched before a pair is placed [s
 IDLE_MAX_BUSY = 0.10  # a CPU busier than this fraction of the sample is not idle
 
 
-def _cpu_times() -> dict[int, tuple[int, int]]:
-    """(idle + iowait, total) jiffies per CPU from ``/proc/stat`` (empty where there is none)."""
-    out: dict[int, tuple[int, int]] = {}
+def _cpu_fields() -> dict[int, list[int]]:
+    """The first eight ``/proc/stat`` counters per CPU (user nice system idle iowait irq softirq steal),
+    in jiffies; empty where there is no ``/proc/stat``."""
+    out: dict[int, list[int]] = {}
     try:
         lines = Path("/proc/stat").read_text(encoding="ascii").splitlines()
     except OSError:
@@ -92,9 +93,19 @@ def _cpu_times() -> dict[int, tuple[int, int]]:
     for line in lines:
         name, *fields = line.split()
         if name.startswith("cpu") and name[3:].isdigit():
-            values = [int(v) for v in fields[:8]]
-            out[int(name[3:])] = (values[3] + values[4], sum(values))
+            out[int(name[3:])] = [int(v) for v in fields[:8]] + [0] * (8 - len(fields[:8]))
     return out
+
+
+def _cpu_times() -> dict[int, tuple[int, int]]:
+    """(idle + iowait, total) jiffies per CPU."""
+    return {cpu: (f[3] + f[4], sum(f)) for cpu, f in _cpu_fields().items()}
+
+
+def host_steal_s() -> float:
+    """CPU seconds, summed over this machine's CPUs, that the hypervisor gave to others while this
+    guest wanted to run (``steal`` in ``/proc/stat``; 0 on bare metal). Benchmarks report its rate."""
+    return sum(f[7] for f in _cpu_fields().values()) / os.sysconf("SC_CLK_TCK")
 
 
 def idle_busy_pair(

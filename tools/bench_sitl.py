@@ -239,6 +239,7 @@ class RunResult:
     plant: dict[str, Any]
     autopilot_exit_reason: str
     spin_margin_us: int | None = None
+    steal_cores: float = 0.0  # hypervisor steal over the run, in cores (runtime.host_steal_s)
 
     @property
     def speed_x(self) -> float:
@@ -342,6 +343,7 @@ def run_pair(
         (log_dir / "params.toml").write_text(setup.params_toml, encoding="utf-8")
         ap_params = ["--params", str(log_dir / "params.toml")]
     flight_timeout_s = 30.0 + (1.5 * duration_s if realtime else 3.0 * duration_s)
+    steal0, t0 = runtime.host_steal_s(), time.monotonic()
     with children() as kids:
         plant = Child("plant", plant_cmd)
         kids.append(plant)
@@ -401,6 +403,7 @@ def run_pair(
         if not plant.wait(STOP_TIMEOUT_S):
             raise BenchError(f"plant ignored SIGTERM for {STOP_TIMEOUT_S:g} s\n{plant.tail()}")
         plant_summary = _read_json(plant_json, plant)
+    steal_cores = (runtime.host_steal_s() - steal0) / max(1e-9, time.monotonic() - t0)
     wall_s = end.t_s - start.t_s
 
     def cpu(kid: Child) -> tuple[float, bool]:
@@ -430,6 +433,7 @@ def run_pair(
         plant=plant_summary,
         autopilot_exit_reason=exit_reason,
         spin_margin_us=summary.get("spin_margin_us"),
+        steal_cores=steal_cores,
     )
 
 
@@ -580,7 +584,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"(marginal speed = Δsim / Δwall between the {short_s:g} s and {long_s:g} s runs of each setup)")
     print(
         f"{'setup':52s} {'sim/wall':>9s} {'wall µs/step':>13s} "
-        f"{'CPU plant':>10s} {'CPU ap':>8s} {'alt m':>6s}"
+        f"{'CPU plant':>10s} {'CPU ap':>8s} {'steal':>6s} {'alt m':>6s}"
     )
     for name in chosen:
         long = by_setup[name][1]
@@ -588,7 +592,10 @@ def main(argv: list[str] | None = None) -> int:
         step_us = m_wall / m_sim * 4000.0 if m_sim > 0 else float("nan")
         mark = "  ← held to the target" if name == head_name else ""
         label = known[name].label
-        print(f"{label:52s} {m_speed:8.2f}× {step_us:13.0f} {_cpus(long)} {long.final_alt_m:6.2f}{mark}")
+        print(
+            f"{label:52s} {m_speed:8.2f}× {step_us:13.0f} {_cpus(long)} {long.steal_cores:6.2f} "
+            f"{long.final_alt_m:6.2f}{mark}"
+        )
     verdict = "meets" if speed >= TARGET_LOCKSTEP_X else "MISSES"
     print(
         f"target ≥ {TARGET_LOCKSTEP_X:g}× ({4000 / TARGET_LOCKSTEP_X:.0f} µs per 4 ms step), "
@@ -612,7 +619,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"real time: plant speed factor 1, autopilot wall clock (timerfd), hover {rt_s:g} s")
     print(
         f"{'case':38s} {'ticks':>6s} {'p50 µs':>7s} {'p99 µs':>7s} {'max µs':>8s} {'overruns':>8s} "
-        f"{'stalls':>6s} {'CPU plant':>10s} {'CPU ap':>8s} {'margin':>7s} {'alt m':>6s}  target"
+        f"{'stalls':>6s} {'CPU plant':>10s} {'CPU ap':>8s} {'margin':>7s} {'steal':>6s} {'alt m':>6s}  target"
     )
     for case, r in zip(cases, rt, strict=True):
         h = r.loop_health
@@ -620,7 +627,7 @@ def main(argv: list[str] | None = None) -> int:
         line = (
             f"{case.label:38s} {h['ticks']:6d} {h['late_p50_us']:7.0f} {h['late_p99_us']:7.0f} "
             f"{h['late_max_us']:8.0f} {h['overruns']:8d} {h['stalls']:6d} "
-            f"{_cpus(r)} {margin:>7s} "
+            f"{_cpus(r)} {margin:>7s} {r.steal_cores:6.2f} "
             f"{r.final_alt_m:6.2f}"
         )
         if r.rate_hz == 250:
@@ -639,6 +646,10 @@ def main(argv: list[str] | None = None) -> int:
     if any(r.cpu_autopilot_whole_life or r.cpu_plant_whole_life for r in (*ls, *rt)):
         print("* process gone before its exit line was read: whole-life CPU (incl. start-up) shown")
     print("CPU = (user + sys CPU s) / wall s over the autopilot's start→exit window; 1.00 = one core")
+    print(
+        "steal = CPU the hypervisor gave to other guests while this one wanted to run, in cores "
+        "(/proc/stat, over the whole run); above 0.05 the figures measure the host as much as this code"
+    )
     print(f"load average at the end: {os.getloadavg()[0]:.2f}")
 
     if args.json is not None:

@@ -47,6 +47,8 @@ included), i.e. load this benchmark does not control, which competes for the sam
 read next to the lateness. (The host total of ``/proc/stat`` is not used: it is sampled at the kernel
 tick, and on a ``CONFIG_HZ=250`` kernel with tick accounting it misses much of the work of 250 Hz
 loops woken in step with that tick; per-process times come from the scheduler's precise run time.)
+"steal" is the exception, read from ``/proc/stat`` all the same (tick-sampled, so approximate): CPU
+time this guest wanted while the hypervisor ran other guests, a contention no process here can see.
 
 The links' configured outputs (``--gcs-remote``/``--api-remote``, by default 127.0.0.1:14550 and
 :14540) are pointed at two UDP sockets this script holds and drains, so the run neither depends on nor
@@ -84,6 +86,8 @@ from pathlib import Path
 from types import FrameType
 from typing import IO, Any, cast
 
+from autopilot import runtime
+
 REPO = Path(__file__).resolve().parent.parent
 RATE_HZ = 250
 STEP_US = 1_000_000 // RATE_HZ
@@ -99,6 +103,7 @@ STOP_TIMEOUT_S = 10.0  # each step of stopping a child
 REPLY_TIMEOUT_S = 5.0  # the MAVSDK client answering a count request
 PLANT_MARGIN_S = 10.0  # the plant's --duration beyond the autopilot's
 OTHERS_WARN_CORES = 0.25  # foreign CPU load in a window above which the figures are flagged
+STEAL_WARN_CORES = 0.05  # hypervisor steal in a window above which the figures are flagged
 CASES = ("none", "mavsdk", "mavsdk+mavproxy")
 CASE_TITLES = {
     "no-links": "(0) --no-mavlink",
@@ -475,7 +480,7 @@ def run_case(case: str, frame: str, duration_s: float, workdir: Path) -> CaseRes
     mavsdk: Child | None = None
 
     def probe(mark: Mark) -> None:
-        mark.sample = {"procs": proc_table(), "sinks": dict(sinks.counts)}
+        mark.sample = {"procs": proc_table(), "sinks": dict(sinks.counts), "steal": runtime.host_steal_s()}
         if mavsdk is not None:
             mavsdk.send_line("counts")
 
@@ -626,6 +631,7 @@ def run_case(case: str, frame: str, duration_s: float, workdir: Path) -> CaseRes
     cpu = {name: cpu_delta_s(t0, t1, tree) / wall_s for name, tree in ours.items()}
     mine = set().union(*ours.values())
     cpu["others"] = cpu_delta_s(t0, t1, set(t1) - mine) / wall_s
+    cpu["steal"] = (end.sample["steal"] - start.sample["steal"]) / wall_s
     sink_rates = {
         name: (end.sample["sinks"][name] - start.sample["sinks"][name]) / wall_s for name in sinks.counts
     }
@@ -751,7 +757,7 @@ def print_report(results: Sequence[CaseResult], duration_s: float) -> None:
     print(
         f"{'case':21s} {'ticks':>6s} {'p50 µs':>7s} {'p99 µs':>7s} {'max µs':>8s} {'overruns':>8s} "
         f"{'stalls':>6s} {'CPU ap':>6s} {'plant':>6s} {'mavsdk':>6s} {'mavproxy':>8s} {'bench':>6s} "
-        f"{'alt m':>6s}  target"
+        f"{'others':>6s} {'steal':>6s} {'alt m':>6s}  target"
     )
     for r in results:
         h = r.loop_health
@@ -760,7 +766,7 @@ def print_report(results: Sequence[CaseResult], duration_s: float) -> None:
             f"{h['late_max_us']:8.0f} {h['overruns']:8d} {h['stalls']:6d} "
             f"{_cpu_cell(r, 'autopilot'):>6s} {_cpu_cell(r, 'plant'):>6s} {_cpu_cell(r, 'mavsdk'):>6s} "
             f"{_cpu_cell(r, 'mavproxy'):>8s} {_cpu_cell(r, 'bench'):>6s} {_cpu_cell(r, 'others'):>6s} "
-            f"{r.final_alt_m:6.2f}  "
+            f"{_cpu_cell(r, 'steal'):>6s} {r.final_alt_m:6.2f}  "
             f"{_verdict(h['late_p99_us'])}"
         )
     print()
@@ -789,13 +795,21 @@ def print_report(results: Sequence[CaseResult], duration_s: float) -> None:
         "same window: load this benchmark does not control"
     )
     print(
+        "steal = CPU the hypervisor gave to other guests while this one wanted to run (/proc/stat), in cores"
+    )
+    print(
         "lateness = the autopilot's loop_health over its whole control loop, which starts only after the "
         "clients are connected"
     )
-    busy = [CASE_TITLES[r.case] for r in results if r.cpu.get("others", 0.0) > OTHERS_WARN_CORES]
+    busy = [
+        CASE_TITLES[r.case]
+        for r in results
+        if r.cpu.get("others", 0.0) > OTHERS_WARN_CORES or r.cpu.get("steal", 0.0) > STEAL_WARN_CORES
+    ]
     if busy:
         print(
-            f"WARNING: other processes used more than {OTHERS_WARN_CORES:g} core during {', '.join(busy)}: "
+            f"WARNING: other processes used more than {OTHERS_WARN_CORES:g} core, or the host stole more "
+            f"than {STEAL_WARN_CORES:g}, during {', '.join(busy)}: "
             "the lateness there measures host contention as much as the autopilot; re-run on a quiet host"
         )
     print(f"load average at the end: {os.getloadavg()[0]:.2f}")

@@ -106,12 +106,33 @@ def test_spin_margin_grows_to_cover_the_delays_seen() -> None:
 
 def test_spin_margin_stays_within_its_bounds_and_narrows_again() -> None:
     spin = SpinMargin(300, 2000, window=40, quantile=0.9, headroom_us=0)
-    for _ in range(40):
-        spin.record(10_000)  # far beyond the cap
+    for _ in range(20):
+        spin.record(10_000)  # far beyond the cap, but only half a window: growth, not the jump
     assert spin.margin_us == 2000
+    for _ in range(19):
+        spin.record(50)
+    assert spin.margin_us == 2000  # recomputed at 30 samples: the late ones still above the quantile
+    spin.record(50)
     for _ in range(40):
         spin.record(50)  # the late ones have left the window: back to the floor, not below
     assert spin.margin_us == 300
+
+
+def test_spin_margin_stops_sleeping_once_a_full_window_needs_more_than_half_the_cap() -> None:
+    spin = SpinMargin(300, 4000, window=40, quantile=0.9, headroom_us=0)
+    for _ in range(30):
+        spin.record(2500)  # past half the cap before the window is full: grows to 2500 only
+    assert spin.margin_us == 2500
+    for _ in range(10):
+        spin.record(2500)  # full window, still past half the cap: the whole cap
+    assert spin.margin_us == 4000
+
+
+def test_spin_margin_below_half_the_cap_does_not_jump() -> None:
+    spin = SpinMargin(300, 4000, window=40, quantile=0.9, headroom_us=0)
+    for _ in range(80):
+        spin.record(1500)
+    assert spin.margin_us == 1500
 
 
 def test_spin_margin_is_fixed_when_max_is_not_above_min() -> None:
