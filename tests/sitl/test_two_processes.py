@@ -250,8 +250,13 @@ def test_plant_survives_a_controller_restart(tmp_path: Path) -> None:
         if second is not None:
             second.kill()
         plant.kill()
+    # the second controller flew it: at its end the true altitude in its own frame (the local origin it
+    # took from its first GPS fix) was the commanded 2 m, and the plant saw the vehicle airborne then
+    flown = read_csv(tmp_path / "ap2" / "flight.csv")
+    assert flown["truth_z_enu_m"][-1] == pytest.approx(2.0, abs=0.4)
     truth = read_csv(tmp_path / "truth.csv")
-    assert truth["z_enu_m"][-1] == pytest.approx(2.0, abs=0.4)  # the second controller flew it
+    end = np.searchsorted(truth["time_us"], flown["time_us"][-1])
+    assert truth["z_enu_m"][min(end, len(truth["z_enu_m"]) - 1)] > 1.0
     assert read_json(tmp_path / "plant.json")["controller_losses"] == 1
 
 
