@@ -127,13 +127,13 @@ class SpinMargin:
 
     The margin is the ``quantile`` of the last ``window`` wake-up delays plus ``headroom_us``, held
     within [``min_us``, ``max_us``] and recomputed every ``window // 4`` samples: a burst of late
-    wake-ups widens it within two seconds at 250 Hz, and it narrows again once they have left the window.
+    wake-ups widens it within a second at 250 Hz, and it narrows again once they have left the window.
 
     Why adaptive: on the project's 2-vCPU test VM a timerfd wake-up of a halted vCPU is late by
     100-200 µs at the median, but 0.5-1 % of them are late by 1-10 ms, depending on the host's load
     (a loop that never sleeps sees no such stalls: p99 15-45 µs). A fixed margin is either too short
-    there or wastes CPU on a machine that wakes on time. The defaults cover 99.8 % of the last 2000
-    wake-ups (8 s at 250 Hz). Once a full window asks for more than half of ``max_us``, the margin
+    there or wastes CPU on a machine that wakes on time. The defaults cover 99.8 % of the last 1000
+    wake-ups (4 s at 250 Hz). Once a full window asks for more than half of ``max_us``, the margin
     goes to ``max_us``: on that VM the short sleep left over still stalled now and then (p99 0.9-1.4 ms
     with a 3-3.6 ms margin at 250 Hz), never sleeping did not (p99 18-110 µs). With ``max_us`` one
     period, as the autopilot sets it, the loop then polls for the rest of the run (no more wake-ups
@@ -147,7 +147,7 @@ class SpinMargin:
         min_us: int,
         max_us: int,
         *,
-        window: int = 2000,
+        window: int = 1000,
         quantile: float = 0.998,
         headroom_us: int = 100,
     ) -> None:

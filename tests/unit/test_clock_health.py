@@ -143,7 +143,7 @@ def test_spin_margin_is_fixed_when_max_is_not_above_min() -> None:
 
 
 def test_spin_margin_ignores_a_small_minority_of_outliers() -> None:
-    """Quantile 0.998 of 2000 (the defaults): three outliers in 2000 do not move the margin."""
+    """Quantile 0.998 of 1000 (the defaults): three outliers in 2000 wake-ups do not move the margin."""
     spin = SpinMargin(300, 4000)
     for i in range(2000):
         spin.record(8000 if i in (5, 500, 1500) else 100)
