@@ -133,11 +133,12 @@ class SpinMargin:
     100-200 µs at the median, but 0.5-1 % of them are late by 1-10 ms, depending on the host's load
     (a loop that never sleeps sees no such stalls: p99 15-45 µs). A fixed margin is either too short
     there or wastes CPU on a machine that wakes on time. The defaults cover 99.8 % of the last 1000
-    wake-ups (4 s at 250 Hz). Once a full window asks for more than half of ``max_us``, the margin
-    goes to ``max_us``: on that VM the short sleep left over still stalled now and then (p99 0.9-1.4 ms
-    with a 3-3.6 ms margin at 250 Hz), never sleeping did not (p99 18-110 µs). With ``max_us`` one
-    period, as the autopilot sets it, the loop then polls for the rest of the run (no more wake-ups
-    to learn from): a machine that stalled like that once is not trusted again.
+    wake-ups (4 s at 250 Hz). Once a full window asks for more than a quarter of ``max_us``, the
+    margin goes to ``max_us``: on that VM the sleep left over still stalled now and then (tick
+    lateness p99 0.3-0.4 ms with a 1.2-1.5 ms margin and 0.9-1.4 ms with 3-3.6 ms, at 250 Hz), never
+    sleeping did not (p99 18-110 µs in 10 of 12 runs, 0.3 and 1 ms in two of heavy host load).
+    With ``max_us`` one period, as the autopilot sets it, the loop then polls for the rest of the run
+    (no more wake-ups to learn from): a machine that stalled like that once is not trusted again.
     """
 
     __slots__ = ("_count", "_delays", "_i", "headroom_us", "margin_us", "max_us", "min_us", "quantile")
@@ -190,9 +191,9 @@ class SpinMargin:
             k = len(seen) - 1 - int(self.quantile * (len(seen) - 1))  # rank from the top
             q = heapq.nlargest(k + 1, seen)[-1]
             margin = min(self.max_us, max(self.min_us, q + self.headroom_us))
-            if 2 * margin > self.max_us and self._count >= n:
-                # waking more than half the way early leaves a short sleep that still risks the stall
-                # it was meant to avoid: stop sleeping (a full window of evidence, not start-up noise)
+            if 4 * margin > self.max_us and self._count >= n:
+                # wake-ups this late mean a timer that stalls by milliseconds, and the sleep that is
+                # left still meets such stalls: stop sleeping (a full window of evidence, not start-up)
                 margin = self.max_us
             self.margin_us = margin
 

@@ -118,21 +118,21 @@ def test_spin_margin_stays_within_its_bounds_and_narrows_again() -> None:
     assert spin.margin_us == 300
 
 
-def test_spin_margin_stops_sleeping_once_a_full_window_needs_more_than_half_the_cap() -> None:
+def test_spin_margin_stops_sleeping_once_a_full_window_needs_more_than_a_quarter_of_the_cap() -> None:
     spin = SpinMargin(300, 4000, window=40, quantile=0.9, headroom_us=0)
     for _ in range(30):
-        spin.record(2500)  # past half the cap before the window is full: grows to 2500 only
-    assert spin.margin_us == 2500
+        spin.record(1200)  # past a quarter of the cap before the window is full: grows to 1200 only
+    assert spin.margin_us == 1200
     for _ in range(10):
-        spin.record(2500)  # full window, still past half the cap: the whole cap
+        spin.record(1200)  # full window, still past a quarter of the cap: the whole cap
     assert spin.margin_us == 4000
 
 
-def test_spin_margin_below_half_the_cap_does_not_jump() -> None:
+def test_spin_margin_below_a_quarter_of_the_cap_does_not_jump() -> None:
     spin = SpinMargin(300, 4000, window=40, quantile=0.9, headroom_us=0)
     for _ in range(80):
-        spin.record(1500)
-    assert spin.margin_us == 1500
+        spin.record(900)
+    assert spin.margin_us == 900
 
 
 def test_spin_margin_is_fixed_when_max_is_not_above_min() -> None:
