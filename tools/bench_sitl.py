@@ -52,6 +52,7 @@ from __future__ import annotations
 import argparse
 import collections
 import contextlib
+import gc
 import json
 import os
 import queue
@@ -498,7 +499,14 @@ def timer_floor(rate_hz: int, seconds: float) -> tuple[dict[str, Any], float, in
         finally:
             clock.close()
 
-    return runtime.run(loop())
+    # this process holds the objects of every earlier run: no cyclic collection during the measurement
+    # (the autopilot freezes its start-up objects for the same reason, runtime.tune_gc)
+    gc.collect()
+    gc.disable()
+    try:
+        return runtime.run(loop())
+    finally:
+        gc.enable()
 
 
 def _on_sigterm(signum: int, frame: FrameType | None) -> None:  # noqa: ARG001 - signal handler signature
