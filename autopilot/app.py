@@ -22,6 +22,7 @@ import csv
 import json
 import logging
 import math
+import os
 import socket
 import time
 from dataclasses import asdict, dataclass
@@ -733,6 +734,7 @@ class FlightController:
             "codec": asdict(self.codec.stats),
             "estimator_origin": self.estimator.origin_lla,
             "ground_truth_mode": self.config.ground_truth,
+            "nice": os.getpriority(os.PRIO_PROCESS, 0),  # the process's niceness (autopilot --nice)
             # wall clock: how early the loop wakes before a tick at the end of the run [µs]
             "spin_margin_us": self.clock.spin.margin_us if isinstance(self.clock, WallClock) else None,
             # process CPU and wall seconds from the first simulator sample to the end of the run

@@ -131,6 +131,14 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--out", action="append", default=[], metavar="HOST:PORT", help="one more MAVLink endpoint"
     )
+    ap.add_argument(
+        "--nice",
+        type=int,
+        help=(
+            f"wall clock: niceness of the process (default {runtime.WALL_CLOCK_NICE} where permitted, "
+            "see autopilot.runtime.raise_priority; 0 keeps the inherited one)"
+        ),
+    )
     ap.add_argument("--no-mavlink", action="store_true", help="no ground links at all")
     ap.add_argument("--no-tlog", action="store_true", help="do not write .tlog files")
     ap.add_argument(
@@ -167,6 +175,8 @@ def config_from_args(args: argparse.Namespace) -> AppConfig:
         raise CliError(f"--script: {exc}") from exc
     try:
         runtime.check_busy_poll_us(args.busy_poll_us)
+        if args.nice is not None:
+            runtime.check_nice(args.nice)
     except ValueError as exc:
         raise CliError(str(exc)) from None
     if args.duration is not None and not args.duration > 0:
@@ -217,6 +227,15 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"autopilot: error: --cpu: {exc}", file=sys.stderr)
         return 2
+    nice = args.nice if args.nice is not None else runtime.WALL_CLOCK_NICE
+    if not config.lockstep and nice != 0:
+        if runtime.raise_priority(nice):
+            logging.getLogger("autopilot").info("wall clock: niceness %d", nice)
+        else:
+            logging.getLogger("autopilot").warning(
+                "wall clock: could not set niceness %d (needs root or CAP_SYS_NICE); loop timing may suffer",
+                nice,
+            )
     runtime.run(_main_async(config), args.event_loop)
     return 0
 

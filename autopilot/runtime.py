@@ -155,6 +155,35 @@ def pair_cpu(choice: str, *, lockstep: bool) -> int | None:
     return cpu
 
 
+NICE_MIN, NICE_MAX = -20, 19
+WALL_CLOCK_NICE = -10  # the autopilot's default niceness in wall-clock mode (``autopilot --nice``)
+
+
+def check_nice(value: int) -> None:
+    """Raises ValueError unless ``value`` is a Linux niceness (−20 … 19)."""
+    if not NICE_MIN <= value <= NICE_MAX:
+        raise ValueError(f"--nice must be in {NICE_MIN}..{NICE_MAX}")
+
+
+def raise_priority(nice: int) -> bool:
+    """Set this process's niceness to ``nice``; False (and unchanged) where not permitted.
+
+    Why: in real time the control loop shares the CPUs with the plant and the ground clients. Measured
+    with ``tools/bench_telemetry.py`` on the 2-vCPU test VM, a client that woke on the loop's CPU took
+    its scheduler share there and made ticks late by milliseconds (p99 up to 805 µs with MAVSDK +
+    MAVProxy); at niceness −10 the same cases gave p99 15-137 µs. PX4 on Linux boards runs its
+    control work queues at SCHED_FIFO priorities for the same reason; a niceness keeps the loop
+    preemptible, so a spinning loop cannot starve the rest of the machine. Lowering the niceness needs
+    root or CAP_SYS_NICE.
+    """
+    check_nice(nice)
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, nice)
+    except OSError:
+        return False
+    return os.getpriority(os.PRIO_PROCESS, 0) == nice
+
+
 def tune_gc() -> None:
     """Garbage-collector settings for a process with a fixed-rate loop.
 

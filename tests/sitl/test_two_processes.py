@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import random
 import re
 import signal
@@ -267,8 +268,12 @@ def test_wall_clock_mode_flies_in_real_time(tmp_path: Path) -> None:
     health = read_json(tmp_path / "summary.json")["loop_health"]
     assert health["ticks"] >= 0.9 * 8.0 * 250
     assert health["late_p50_us"] < 1000.0
+    summary = read_json(tmp_path / "summary.json")
     # the early wake-up margin stayed within LOOP_SPIN_US (300) and one period (LOOP_SPIN_MAX_US 4000)
-    assert 300 <= read_json(tmp_path / "summary.json")["spin_margin_us"] <= 4000
+    assert 300 <= summary["spin_margin_us"] <= 4000
+    # wall clock: niceness -10 where the process may lower it (root), else the inherited one
+    inherited = os.getpriority(os.PRIO_PROCESS, 0)
+    assert summary["nice"] == (runtime.WALL_CLOCK_NICE if os.geteuid() == 0 else inherited)
 
 
 def _children(pid: int) -> list[int]:
@@ -363,6 +368,7 @@ def test_auto_placement_does_not_busy_poll_next_to_a_busy_process() -> None:
         (["-m", "sitl.cli", "plant", "--busy-poll-us", "-5"], "--busy-poll-us"),
         (["-m", "autopilot.cli", "--busy-poll-us", "1000000"], "--busy-poll-us"),
         (["-m", "autopilot.cli", "--cpu", "999"], "--cpu"),
+        (["-m", "autopilot.cli", "--clock", "wall", "--nice", "25"], "--nice"),
         (["-m", "autopilot.cli", "--sim", "nonsense"], "expected HOST:PORT"),
         (["-m", "autopilot.cli", "--script", "0:1,2"], "expected 3 or 4 numbers"),
         (["-m", "autopilot.cli", "--vehicle", "/nonexistent.toml"], "cannot read vehicle file"),

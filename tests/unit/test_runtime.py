@@ -1,0 +1,33 @@
+"""Process runtime helpers: niceness (the real-time loop's scheduling share)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from autopilot import runtime
+
+
+def test_raise_priority_sets_the_niceness_or_reports_that_it_could_not() -> None:
+    """Run in a child so this test process keeps its own niceness."""
+    code = (
+        "import os; from autopilot import runtime; "
+        "ok = runtime.raise_priority(-3); print(ok, os.getpriority(os.PRIO_PROCESS, 0))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=60)
+    ok, nice = out.stdout.split()
+    if ok == "True":
+        assert int(nice) == -3
+    else:  # not permitted (no root, no CAP_SYS_NICE): left as inherited
+        assert int(nice) == os.getpriority(os.PRIO_PROCESS, 0)
+    if os.geteuid() == 0:
+        assert ok == "True"  # root may always lower it
+
+
+@pytest.mark.parametrize("value", [-21, 20, 100])
+def test_niceness_outside_the_linux_range_is_refused(value: int) -> None:
+    with pytest.raises(ValueError, match="--nice"):
+        runtime.raise_priority(value)
