@@ -147,6 +147,16 @@ class _SimProtocol(asyncio.DatagramProtocol):
         self._app.on_sim_datagram(data, addr)
 
 
+def loop_wall_clock(params: ParamStore, period_us: int) -> WallClock:
+    """The control loop's wall clock: its early wake-up adapts to this machine's timer delays from
+    ``LOOP_SPIN_US`` up to ``LOOP_SPIN_MAX_US``, at most a whole period (then the loop no longer
+    sleeps; see :class:`autopilot.clock.SpinMargin`). ``period_us``: the loop period [µs]."""
+    return WallClock(
+        spin_us=params.get_int("LOOP_SPIN_US"),
+        spin_max_us=min(params.get_int("LOOP_SPIN_MAX_US"), period_us),
+    )
+
+
 class FlightController:
     """The autopilot process: estimator, cascade, clock and the simulator link."""
 
@@ -159,15 +169,8 @@ class FlightController:
         self.cascade = Cascade(config.vehicle, p)
         self.att_hz = p.get_int("LOOP_ATT_HZ")
         self.period_us = round(1e6 / self.att_hz)
-        # the early wake-up adapts to the timer delays of this machine, up to a whole period (then the
-        # loop no longer sleeps at all; see autopilot.clock.SpinMargin)
         self.clock: LockstepClock | WallClock = (
-            LockstepClock()
-            if config.lockstep
-            else WallClock(
-                spin_us=p.get_int("LOOP_SPIN_US"),
-                spin_max_us=min(p.get_int("LOOP_SPIN_MAX_US"), self.period_us),
-            )
+            LockstepClock() if config.lockstep else loop_wall_clock(p, self.period_us)
         )
         self.pos_every = max(1, round(self.att_hz / p.get_int("LOOP_POS_HZ")))
         self.health = LoopHealth(self.period_us)
@@ -576,12 +579,12 @@ class FlightController:
             out.append(cache[key])
         return out
 
-    def _busy_poll(self, now_us: int, budget_us: int) -> bool:
+    def _busy_poll(self, now_us: int, budget_us: int) -> None:
         """Read the simulator socket directly until a sensor sample moves time past ``now_us`` or
-        ``budget_us`` passes; True when time moved."""
+        ``budget_us`` passes."""
         sock = self._sim_sock
         if sock is None:
-            return False
+            return
         deadline = time.perf_counter() + budget_us * 1e-6
         recv = sock.recvfrom
         while self._sensor_time_us <= now_us:
@@ -589,12 +592,11 @@ class FlightController:
                 data, addr = recv(65536)
             except BlockingIOError:
                 if time.perf_counter() > deadline:
-                    return False
+                    return
                 continue
             except OSError:
-                return False
+                return
             self.on_sim_datagram(data, addr)
-        return True
 
     async def _control_task(self) -> None:
         await self._first_sensor.wait()

@@ -27,6 +27,7 @@ import importlib.util
 import os
 import time
 from collections.abc import Coroutine
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -153,6 +154,60 @@ def pair_cpu(choice: str, *, lockstep: bool) -> int | None:
     if cpu not in allowed_cpus():
         raise ValueError(f"CPU {cpu} is not available (allowed: {', '.join(map(str, allowed_cpus()))})")
     return cpu
+
+
+@dataclass(frozen=True, slots=True)
+class PairPlacement:
+    """Where a plant + autopilot pair runs.
+
+    Attributes:
+        cpu: the one CPU both processes share (None: not pinned together).
+        busy: (plant CPU, autopilot CPU) when each has its own CPU and both busy-poll, else None.
+    """
+
+    cpu: int | None
+    busy: tuple[int, int] | None
+
+    def describe(self, *, lockstep: bool) -> str | None:
+        """One line for the user about a lockstep placement (None when there is nothing to say)."""
+        if self.busy is not None:
+            return (
+                f"lockstep: plant on CPU {self.busy[0]}, autopilot on CPU {self.busy[1]}, both busy-polling"
+            )
+        if lockstep and self.cpu is not None:
+            return f"lockstep: plant and autopilot share CPU {self.cpu}"
+        return None
+
+
+def place_pair(
+    choice: str, *, lockstep: bool, busy_poll: bool = False, auto_busy: bool = True
+) -> PairPlacement:
+    """The placement of a pair from the ``--cpu`` choice and ``--busy-poll``.
+
+    ``auto`` in lockstep busy-polls on two CPUs when both are idle (:func:`idle_busy_pair`) and
+    ``auto_busy`` allows it (``sitl demo`` leaves the second CPU to MAVSDK), else shares one CPU;
+    ``busy_poll`` forces the busy pair.
+
+    Raises:
+        ValueError: a bad ``--cpu`` choice, or ``busy_poll`` in real time or on one CPU (the message
+            names the option).
+    """
+    try:
+        cpu = pair_cpu(choice, lockstep=lockstep)
+    except ValueError as exc:
+        raise ValueError(f"--cpu: {exc}") from None
+    if busy_poll:
+        if not lockstep:
+            raise ValueError("--busy-poll is for lockstep (speed factor 0)")
+        busy = busy_pair_cpus()
+        if busy is None:
+            raise ValueError("--busy-poll needs two CPUs")
+        return PairPlacement(None, busy)
+    if choice == "auto" and lockstep and auto_busy:
+        busy = idle_busy_pair()
+        if busy is not None:
+            return PairPlacement(None, busy)
+    return PairPlacement(cpu, None)
 
 
 NICE_MIN, NICE_MAX = -20, 19

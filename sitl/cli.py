@@ -129,29 +129,18 @@ def plant_config(args: argparse.Namespace) -> PlantConfig:
 async def _run_both(args: argparse.Namespace) -> int:
     """Start plant then autopilot as child processes; stop both on Ctrl-C/SIGTERM or at the end."""
     log_dir: Path = args.log_dir or Path("logs") / f"run-{os.getpid()}"
-    try:
-        cpu = runtime.pair_cpu(args.cpu, lockstep=args.speed_factor == 0.0)
-    except ValueError as exc:
-        raise CliError(f"--cpu: {exc}") from None
-    busy: tuple[int, int] | None = None
     lockstep = args.speed_factor == 0.0
-    if args.busy_poll:
-        if not lockstep:
-            raise CliError("--busy-poll is for lockstep (speed factor 0)")
-        busy = runtime.busy_pair_cpus()
-        if busy is None:
-            raise CliError("--busy-poll needs two CPUs")
-    elif args.cpu == "auto" and lockstep:
-        busy = runtime.idle_busy_pair()  # the fastest placement, but only on two free CPUs
-    if busy is not None:
-        cpu = None
-        print(f"lockstep: plant on CPU {busy[0]}, autopilot on CPU {busy[1]}, both busy-polling", flush=True)
-    elif lockstep and cpu is not None:
-        print(f"lockstep: plant and autopilot share CPU {cpu}", flush=True)
+    try:
+        placement = runtime.place_pair(args.cpu, lockstep=lockstep, busy_poll=args.busy_poll)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    line = placement.describe(lockstep=lockstep)
+    if line is not None:
+        print(line, flush=True)
     pair = await start_pair(
         log_dir,
-        cpu=cpu,
-        busy_poll=(*busy, runtime.BUSY_POLL_US) if busy is not None else None,
+        cpu=placement.cpu,
+        busy_poll=(*placement.busy, runtime.BUSY_POLL_US) if placement.busy is not None else None,
         frame=args.frame,
         vehicle=args.vehicle,
         instance=args.instance,

@@ -156,9 +156,10 @@ async def run_demo(args: argparse.Namespace) -> int:
     """Start the pair, fly, print the summary, stop the pair."""
     log_dir: Path = args.log_dir or Path("logs") / f"demo-{os.getpid()}"
     try:
-        cpu = runtime.pair_cpu(args.cpu, lockstep=args.speed_factor == 0.0)
+        # one shared CPU in lockstep: the other is left to MAVSDK, a wall-clock client
+        cpu = runtime.place_pair(args.cpu, lockstep=args.speed_factor == 0.0, auto_busy=False).cpu
     except ValueError as exc:
-        print(f"sitl demo: error: --cpu: {exc}", file=sys.stderr)
+        print(f"sitl demo: error: {exc}", file=sys.stderr)
         return 2
     pair: ProcessPair = await start_pair(
         log_dir,

@@ -476,16 +476,14 @@ def timer_floor(rate_hz: int, seconds: float) -> tuple[dict[str, Any], float, in
 
     Shows what this machine's timers allow before any flight code runs: (loop health, CPU, final margin).
     """
-    from autopilot.clock import WallClock  # noqa: PLC0415 - only for this measurement
+    from autopilot.app import loop_wall_clock  # noqa: PLC0415 - only for this measurement
     from autopilot.health import LoopHealth  # noqa: PLC0415
-    from autopilot.params import PARAMS_BY_NAME  # noqa: PLC0415
+    from autopilot.params import ParamStore  # noqa: PLC0415
 
     period_us = round(1e6 / rate_hz)
-    spin_us = round(PARAMS_BY_NAME["LOOP_SPIN_US"].default)
-    spin_max_us = min(round(PARAMS_BY_NAME["LOOP_SPIN_MAX_US"].default), period_us)
 
     async def loop() -> tuple[dict[str, Any], float, int]:
-        clock = WallClock(spin_us=spin_us, spin_max_us=spin_max_us)
+        clock = loop_wall_clock(ParamStore(), period_us)
         health = LoopHealth(period_us)
         try:
             cpu0, t0 = time.process_time(), time.monotonic()

@@ -1,4 +1,4 @@
-"""Process runtime helpers: niceness (the real-time loop's scheduling share)."""
+"""Process runtime helpers: niceness (the real-time loop's scheduling share) and pair placement."""
 
 from __future__ import annotations
 
@@ -31,3 +31,26 @@ def test_raise_priority_sets_the_niceness_or_reports_that_it_could_not() -> None
 def test_niceness_outside_the_linux_range_is_refused(value: int) -> None:
     with pytest.raises(ValueError, match="--nice"):
         runtime.raise_priority(value)
+
+
+def test_placement_without_busy_polling_shares_one_cpu_in_lockstep_and_none_in_real_time() -> None:
+    assert runtime.place_pair("auto", lockstep=True, auto_busy=False) == runtime.PairPlacement(
+        runtime.lockstep_cpu(), None
+    )
+    assert runtime.place_pair("auto", lockstep=False) == runtime.PairPlacement(None, None)
+    assert runtime.place_pair("none", lockstep=True) == runtime.PairPlacement(None, None)
+
+
+@pytest.mark.parametrize(
+    ("choice", "lockstep", "busy_poll", "message"),
+    [
+        ("999", True, False, "--cpu"),
+        ("fast", True, False, "--cpu"),
+        ("auto", False, True, "--busy-poll is for lockstep"),
+    ],
+)
+def test_bad_placements_are_refused_naming_the_option(
+    choice: str, lockstep: bool, busy_poll: bool, message: str
+) -> None:
+    with pytest.raises(ValueError, match=message):
+        runtime.place_pair(choice, lockstep=lockstep, busy_poll=busy_poll)
