@@ -121,7 +121,7 @@ def test_non_finite_demand_is_refused(bad: float) -> None:
 finite = st.floats(min_value=-30.0, max_value=30.0)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)
 @given(
     st.sampled_from([PLUS, X]),
     st.floats(min_value=-5.0, max_value=60.0),
@@ -147,7 +147,7 @@ def test_limits_always_hold_and_feasible_roll_pitch_is_exact(
             assert achieved(vehicle, cmd).torque_flu_nm[1] == pytest.approx(u3 * l, rel=1e-9, abs=1e-9)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)
 @given(st.sampled_from([PLUS, X]), st.floats(min_value=0.0, max_value=40.0), finite, finite, finite)
 def test_yaw_fast_path_equals_the_pairwise_bound(
     vehicle: Vehicle, thrust: float, u2: float, u3: float, yaw_nm: float

@@ -13,7 +13,7 @@ ORIGINS = [(47.397742, 8.545594, 488.0), (-33.9, 151.2, 20.0), (64.1, -21.9, 0.0
 coord = st.floats(min_value=-5000.0, max_value=5000.0)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, derandomize=True)
 @given(st.sampled_from(ORIGINS), coord, coord, st.floats(min_value=-100.0, max_value=1000.0))
 def test_enu_to_geodetic_matches_pymap3d(
     origin: tuple[float, float, float], e: float, n: float, u: float

@@ -10,7 +10,7 @@ import time
 from collections.abc import Callable
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from autopilot.airframe import Frame, Vehicle, load_builtin_vehicle
@@ -188,7 +188,13 @@ def fly_random_targets(rng: random.Random, lim: SmootherLimits, steps: int = 150
             next_change = k + rng.randint(1, 250)
         log.append(sm.update(target, rng.uniform(-4, 4), DT))
     final = (rng.uniform(-40, 40), rng.uniform(-40, 40), rng.uniform(-15, 15))
-    log += run_to(sm, final, max_s=120.0)
+    # time to arrive: the straight-line travel at the speed limits twice over, plus two minutes for
+    # braking from the current motion and the S-curve ramps (a fixed 120 s was too short for 0.5 m/s)
+    p = sm.pos_enu_m
+    travel_s = math.hypot(final[0] - p[0], final[1] - p[1]) / lim.vel_xy_m_s + abs(final[2] - p[2]) / min(
+        lim.vel_up_m_s, lim.vel_down_m_s
+    )
+    log += run_to(sm, final, max_s=120.0 + 2.0 * travel_s)
     check_limits(log, lim)
 
 
@@ -198,7 +204,8 @@ def test_limits_hold_for_seeded_random_targets() -> None:
         fly_random_targets(rng, LIMITS)
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25, deadline=None, derandomize=True)  # the same 25 cases in every run
+@example(seed=14245301, vel_xy=0.5, vel_z=1.0, acc=0.5, jerk=3.0)  # 113 m to go at 0.5 m/s
 @given(
     seed=st.integers(0, 2**32 - 1),
     vel_xy=st.floats(0.5, 20.0),
