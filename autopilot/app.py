@@ -60,8 +60,10 @@ from autopilot.mavlink.vehicle import VehicleService
 from autopilot.messages import (
     ActuatorOutputs,
     AttitudeSetpoint,
+    BaroSample,
     GpsSample,
     GroundTruth,
+    MagSample,
     TrajectorySetpoint,
     VehicleState,
 )
@@ -197,7 +199,12 @@ class FlightController:
         self.exit_reason = ""
         self.navigator = Navigator(p)
         self._nav_out: NavOutput | None = None
+        self._refused = False  # the position law refused the last setpoint: rotors stop, not idle
         self._gps: GpsSample | None = None
+        # estimator work deferred past the tick (see _catch_up)
+        self._estimator_behind = False
+        self._deferred_mag: MagSample | None = None
+        self._deferred_baro: BaroSample | None = None
         self._frame: LocalFrame | None = None
         self._rotor_norm: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
         self._thrust_norm = 0.0
@@ -283,6 +290,7 @@ class FlightController:
                 self.counters.gps_messages += 1
                 gps = hil_gps_sample(values if values is not None else HIL_GPS.values_of(msg))
                 self._gps = gps
+                self._catch_up()
                 self.estimator.on_gps(gps)
             elif msgid == _HIL_STATE_QUATERNION_ID and msg is not None:
                 self.counters.truth_messages += 1
@@ -297,6 +305,7 @@ class FlightController:
         imu, mag, baro = hil_sensor_samples(values)
         t_us = int(values[0])
         self.counters.sensor_messages += 1
+        self._catch_up()  # the previous sample's deferred work, if the tick has not run it yet
         if self._t0_us is not None and t_us < self._sensor_time_us:
             # the simulator restarted: new timeline, new estimate, fresh integrators
             self.counters.time_restarts += 1
@@ -314,17 +323,37 @@ class FlightController:
             if isinstance(self.clock, LockstepClock):
                 self.clock.reset(t_us)
         if imu is not None:
-            self.estimator.on_imu(imu)
-        if mag is not None:
-            self.estimator.on_mag(mag)
-        if baro is not None:
-            self.estimator.on_baro(baro)
+            self.estimator.propagate_imu(imu)
+        # the filters, magnetometer and baro wait until the tick has sent the actuators (_catch_up)
+        self._deferred_mag, self._deferred_baro = mag, baro
+        self._estimator_behind = True
         self._sensor_time_us = t_us
         if self._t0_us is None:
             self._t0_us = t_us
         if isinstance(self.clock, LockstepClock):
             self.clock.advance(t_us)
         self._first_sensor.set()
+
+    def _catch_up(self) -> None:
+        """The estimator work of the last sensor sample that the tick did not need to wait for: the
+        filter predictions and fusions, then that sample's magnetometer and baro readings.
+
+        The tick reads the output state propagated with the sample's IMU reading; the corrections
+        reach the state one sample later (PX4's controllers likewise read EKF2's output predictor,
+        whose corrections come from a filter running behind). The filter sees the same sequence of
+        operations as with the sample's readings fed at once.
+        """
+        if not self._estimator_behind:
+            return
+        self._estimator_behind = False
+        est = self.estimator
+        est.run_filters()
+        mag, baro = self._deferred_mag, self._deferred_baro
+        self._deferred_mag = self._deferred_baro = None
+        if mag is not None:
+            est.on_mag(mag)
+        if baro is not None:
+            est.on_baro(baro)
 
     # --- simulator link: send ------------------------------------------------------------------
 
@@ -409,45 +438,63 @@ class FlightController:
         self._thrust_norm = 0.0
         self._send_actuators(norm, armed=idle)
 
-    def _tick(self, k: int, now_us: int) -> None:
+    def _tick(self, k: int, now_us: int) -> bool:
+        """One attitude-loop period: the attitude step and the actuator output.
+
+        The position step of a position period runs after the output (the caller runs it when this
+        returns True), so its attitude setpoint takes effect from the next period, as PX4's attitude
+        controller flies the latest setpoint the position controller published. With nothing to fly
+        yet (start, motors stopped) the position step runs first, in this period.
+        """
         state = self._state()
-        if self._att_sp is None or k % self.pos_every == 0 or self._nav_out is None:
-            nominal = self.pos_every * self.period_us / 1e6
-            dt = nominal if self._last_pos_us is None else (now_us - self._last_pos_us) / 1e6
-            dt = min(_DT_CLAMP[1] * nominal, max(_DT_CLAMP[0] * nominal, dt))
-            self._last_pos_us = now_us
-            self._script_input(now_us, state)
-            spec = self._att_sp.thrust_acc_enu_m_s2[2] if self._att_sp is not None else 0.0
-            out = self.navigator.update(now_us, state, dt, spec / _G)
-            self._nav_out = out
-            for text in out.events:
-                log.info("%s", text)
-                if self.ground is not None:
-                    self.ground.statustext(text, mavlink2.MAV_SEVERITY_INFO)
-            if out.armed:
-                self._armed_time_s += dt
-            self._report_mission()
-            if out.attitude is not None and state is not None:
-                # offboard attitude: the position loop is bypassed; collective thrust → specific thrust
-                q_d, thrust_norm = out.attitude
-                spec = thrust_norm * 4.0 * self.vehicle.thrust_max_per_rotor_n / self.vehicle.mass_kg
-                self._att_sp = AttitudeSetpoint(now_us, q_d, (0.0, 0.0, spec))
-                self._last_sp = None
-            elif out.setpoint is None or state is None:
-                self._stop_motors(idle=out.idle)
-                return
-            else:
-                self._last_sp = out.setpoint
-                try:
-                    self._att_sp = self.cascade.update_position(out.setpoint, state, dt)
-                except InvalidSetpointError as exc:
-                    log.error("control step refused: %s", exc)
-                    self._stop_motors(idle=False)
-                    return
-        elif (self._nav_out.setpoint is None and self._nav_out.attitude is None) or state is None:
-            self._stop_motors(idle=self._nav_out.idle)
+        position_due = k % self.pos_every == 0
+        if self._att_sp is None or self._nav_out is None:
+            self._position_step(now_us, state)
+            position_due = False
+        self._attitude_step(now_us, state)
+        return position_due
+
+    def _position_step(self, now_us: int, state: VehicleState | None) -> None:
+        """Navigator and position law: the next attitude setpoint (None: the motors stop)."""
+        nominal = self.pos_every * self.period_us / 1e6
+        dt = nominal if self._last_pos_us is None else (now_us - self._last_pos_us) / 1e6
+        dt = min(_DT_CLAMP[1] * nominal, max(_DT_CLAMP[0] * nominal, dt))
+        self._last_pos_us = now_us
+        self._script_input(now_us, state)
+        spec = self._att_sp.thrust_acc_enu_m_s2[2] if self._att_sp is not None else 0.0
+        out = self.navigator.update(now_us, state, dt, spec / _G)
+        self._nav_out = out
+        self._refused = False
+        for text in out.events:
+            log.info("%s", text)
+            if self.ground is not None:
+                self.ground.statustext(text, mavlink2.MAV_SEVERITY_INFO)
+        if out.armed:
+            self._armed_time_s += dt
+        self._report_mission()
+        if out.attitude is not None and state is not None:
+            # offboard attitude: the position loop is bypassed; collective thrust → specific thrust
+            q_d, thrust_norm = out.attitude
+            spec = thrust_norm * 4.0 * self.vehicle.thrust_max_per_rotor_n / self.vehicle.mass_kg
+            self._att_sp = AttitudeSetpoint(now_us, q_d, (0.0, 0.0, spec))
+            self._last_sp = None
+        elif out.setpoint is None or state is None:
+            self._att_sp = None
+        else:
+            self._last_sp = out.setpoint
+            try:
+                self._att_sp = self.cascade.update_position(out.setpoint, state, dt)
+            except InvalidSetpointError as exc:
+                log.error("control step refused: %s", exc)
+                self._att_sp = None
+                self._refused = True
+
+    def _attitude_step(self, now_us: int, state: VehicleState | None) -> None:
+        """Attitude law, mixer and the actuator output (idle or stopped rotors without a setpoint)."""
+        nav = self._nav_out
+        if self._att_sp is None or state is None or nav is None:
+            self._stop_motors(idle=nav is not None and nav.idle and not self._refused)
             return
-        assert self._att_sp is not None
         try:
             cmd = self.cascade.update_attitude(self._att_sp, state)
         except (InvalidSetpointError, ValueError) as exc:
@@ -496,6 +543,8 @@ class FlightController:
     def _reboot(self) -> None:
         """PREFLIGHT_REBOOT (disarmed only): a soft restart of estimator, navigator and control."""
         log.warning("reboot requested: resetting estimator, navigator and controller")
+        self._estimator_behind = False  # the deferred readings belong to the old estimate
+        self._deferred_mag = self._deferred_baro = None
         self.estimator.reset()
         self._estimate_ready = False
         self.navigator.reset()  # in place: the MAVLink services hold this navigator
@@ -614,7 +663,11 @@ class FlightController:
                 continue
             now_us = self.clock.now_us()
             self.health.record(next_us, now_us)
-            self._tick(k, now_us)
+            position_due = self._tick(k, now_us)
+            # after the output, off the critical path: the estimator's filter work, the position step
+            self._catch_up()
+            if position_due:
+                self._position_step(now_us, self._state())
             if self.ground is not None:
                 self.ground.poll_if_due()  # telemetry right after a tick, never just before one
             if busy:

@@ -33,6 +33,12 @@ Wiring (each arrow is a filterpy predict or update):
   updates of the position KF; and every ``tilt_aid_window_s`` the IMU-vs-GPS delta-velocity residual
   as a tilt measurement of the MEKF (what makes tilt observable while manoeuvring).
 
+A controller that wants the output before the filter work can split :meth:`Estimator.on_imu` into
+:meth:`Estimator.propagate_imu` (read :meth:`Estimator.state` now, act) and
+:meth:`Estimator.run_filters` (the predictions and fusions the sample made due); the autopilot does
+this to keep the filter off the sensor-to-actuator path. Either way the filter runs the same
+sequence of operations.
+
 Every gate has a way out: a sensor rejected for longer than its timeout re-aligns its part of the
 state (tilt to the accelerometer, yaw to the magnetometer, position/velocity to GPS, or a widened
 tilt covariance for the tilt aiding), so an error the gate let grow cannot lock itself in.
@@ -156,6 +162,8 @@ class Estimator:
         "_origin_explicit",
         "_pos",
         "_t_us",
+        "_work",
+        "_work_due",
     )
 
     def __init__(self, config: EstimatorConfig | None = None) -> None:
@@ -199,6 +207,10 @@ class Estimator:
         self._aid_reject_since_us: int | None = None
         self._aid_c0: Integrals | None = None
         self._aid_v0_enu: Vec3 = _ZERO3
+        # filter work made due by propagate_imu, waiting for run_filters: (position predict + pending
+        # fix, attitude predict, accelerometer sample of the gravity update or None, its time [µs])
+        self._work_due = False
+        self._work: tuple[bool, bool, Vec3 | None, int] = (False, False, None, 0)
 
     # --- configuration -----------------------------------------------------------------------------------
 
@@ -314,8 +326,22 @@ class Estimator:
 
         Every sample: nominal attitude, output position/velocity (plain floats). Once per
         ``filter_update_interval_us``: the filterpy predictions; once per ``accel_fusion_interval_us``:
-        the gravity-direction update.
+        the gravity-direction update. The same as :meth:`propagate_imu` then :meth:`run_filters`.
         """
+        self.propagate_imu(sample)
+        self.run_filters()
+
+    def propagate_imu(self, sample: ImuSample) -> None:
+        """The every-sample half of :meth:`on_imu`: nominal attitude and output position/velocity.
+
+        The filter work the sample makes due (predictions, pending GPS fix, gravity update) waits for
+        :meth:`run_filters`, so a controller can read :meth:`state` and act before paying for it, as
+        PX4's controllers read EKF2's output predictor while the filter runs on a delayed horizon. Any
+        other input (the next IMU sample, magnetometer, baro, GPS) runs that work first, so the filter
+        sees the same sequence of operations whichever way it is driven.
+        """
+        if self._work_due:
+            self.run_filters()
         accel, gyro = sample.accel_flu_m_s2, sample.gyro_flu_rad_s
         isfinite = math.isfinite
         if not (
@@ -344,13 +370,25 @@ class Estimator:
         dt_s = min((t_us - t_prev) * 1e-6, cfg.imu_dt_max_s)
         att_due = att.propagate(gyro, dt_s)
         pos = self._pos
-        if pos.initialised and pos.propagate(t_us, accel, att.q_enu_flu, dt_s):
-            pos.flush()
+        pos_due = pos.initialised and pos.propagate(t_us, accel, att.q_enu_flu, dt_s)
+        last = self._last_accel_fusion_us
+        gravity_due = last is None or t_us - last >= cfg.accel_fusion_interval_us
+        if pos_due or att_due or gravity_due:
+            self._work_due = True
+            self._work = (pos_due, att_due, accel if gravity_due else None, t_us)
+
+    def run_filters(self) -> None:
+        """The filter work the last :meth:`propagate_imu` made due; nothing when there is none."""
+        if not self._work_due:
+            return
+        self._work_due = False
+        pos_due, att_due, accel, t_us = self._work
+        if pos_due:
+            self._pos.flush()
             self._fuse_pending_gps()
         if att_due:
-            att.flush()
-        last = self._last_accel_fusion_us
-        if last is None or t_us - last >= cfg.accel_fusion_interval_us:
+            self._att.flush()
+        if accel is not None:
             self._last_accel_fusion_us = t_us
             self._fuse_gravity(accel, t_us)
 
@@ -391,6 +429,8 @@ class Estimator:
 
     def on_mag(self, sample: MagSample) -> None:
         """Fuse (or, before alignment, store) a magnetometer sample [gauss, FLU]."""
+        if self._work_due:
+            self.run_filters()
         mag = sample.field_flu_gauss
         book = self._book
         if not _finite3(mag):
@@ -440,6 +480,8 @@ class Estimator:
         altitude belongs to the samples' mean time, half an interval ago, so it is carried to the
         fusion time with the estimated vertical velocity (2 cm at 2 m/s and 40 ms otherwise).
         """
+        if self._work_due:
+            self.run_filters()
         p = sample.pressure_hpa
         book = self._book
         if not (math.isfinite(p) and p > 0.0 and math.isfinite(sample.temperature_c)):
@@ -490,6 +532,8 @@ class Estimator:
         update (``filter_update_interval_us`` at most, or the next baro fusion), carried from their
         timestamp to that time with the IMU's delta-velocity history.
         """
+        if self._work_due:
+            self.run_filters()
         book, cfg = self._book, self._cfg
         if not (
             math.isfinite(sample.lat_deg)

@@ -505,6 +505,60 @@ def test_same_inputs_same_outputs(hover20: list[Truth]) -> None:
     assert a.status() == b.status()
 
 
+def test_deferred_filter_work_is_the_same_filter(hover20: list[Truth]) -> None:
+    """The autopilot's order (GPS, ``propagate_imu``, read the state, ``run_filters``, magnetometer,
+    baro) runs the same filter as ``on_imu`` then the rest: after each period the states agree
+    exactly, and the state read before ``run_filters`` is the output propagated with that IMU sample."""
+    stream = sensor_stream(hover20[:2500], seed=4, gps_delay_steps=3)
+    # the datagram's order: a fix first, then HIL_SENSOR's IMU, magnetometer and baro
+    stream = [sorted(samples, key=lambda s: not isinstance(s, GpsSample)) for samples in stream]
+    reference = run(estimator_at_home(), stream)
+    est = estimator_at_home()
+    early: list[VehicleState] = []
+    late: list[VehicleState] = []
+    for samples in stream:
+        imu = [s for s in samples if isinstance(s, ImuSample)]
+        for s in samples:
+            if isinstance(s, GpsSample):
+                est.on_gps(s)
+        est.propagate_imu(imu[0])
+        early.append(est.state())
+        est.run_filters()
+        for s in samples:
+            if isinstance(s, (MagSample, BaroSample)):
+                feed(est, s)
+        late.append(est.state())
+    assert late == reference  # exact
+    assert early[-1].timestamp_us == reference[-1].timestamp_us
+    # the corrections reach the early read one period later: it differs, but by little
+    differs = sum(e != r for e, r in zip(early, reference, strict=True))
+    assert differs > 100
+    gaps_m = [math.dist(e.pos_enu_m, r.pos_enu_m) for e, r in zip(early, reference, strict=True)]
+    # one period's correction: up to 0.1 m while the filter converges, a few cm at most after 2 s
+    # (against the 0.15 m RMS the estimate must hold), under 2 mm on average
+    assert max(gaps_m) < 0.15
+    assert max(gaps_m[500:]) < 0.05
+    assert sum(gaps_m) / len(gaps_m) < 0.002
+
+
+def test_an_input_runs_the_deferred_work_first(hover20: list[Truth]) -> None:
+    """Feeding the next sample without ``run_filters`` does the deferred work first: driving the
+    estimator with ``propagate_imu`` alone is the same as with ``on_imu``."""
+    stream = sensor_stream(hover20[:1500], seed=5)
+    reference = run(estimator_at_home(), stream)
+    est = estimator_at_home()
+    states = []
+    for samples in stream:
+        for s in samples:
+            if isinstance(s, ImuSample):
+                est.propagate_imu(s)
+            else:
+                feed(est, s)
+        est.run_filters()
+        states.append(est.state())
+    assert states == reference
+
+
 # --- (g) IMU-rate output, filter-rate prediction ---------------------------------------------------------
 
 
