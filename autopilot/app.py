@@ -17,6 +17,7 @@ the estimator has the sample of time t before the control tick of time t runs. N
 from __future__ import annotations
 
 import asyncio
+import bisect
 import contextlib
 import csv
 import json
@@ -193,8 +194,12 @@ class FlightController:
         self._att_sp: AttitudeSetpoint | None = None
         self._last_pos_us: int | None = None
         self._rows: list[tuple[float, ...]] = []
-        self._row_truth: list[bytes | GroundTruth | None] = []
-        self._truth_frame: bytes | None = None  # the latest HIL_STATE_QUATERNION frame received
+        self._row_epoch: list[int] = []  # the simulator timeline (time restarts so far) of each row
+        # every ground-truth message received while logging, with its timeline; paired with the rows
+        # by time when the log is written (it arrives after the step's HIL_SENSOR, see sitl.bridge)
+        self._truth_log: list[tuple[int, bytes | GroundTruth]] = []
+        self._logging = config.log_dir is not None
+        self._advance_pending_us: int | None = None  # ground truth, lockstep: the tick waits for it
         self.local_port: int | None = None
         self.exit_reason = ""
         self.navigator = Navigator(p)
@@ -260,14 +265,17 @@ class FlightController:
             for msg in codec.decode_datagram(data):
                 self._on_sim_values(msg.get_msgId(), msg, None)
             return
-        # The plant sends [HIL_GPS] + HIL_STATE_QUATERNION + HIL_SENSOR as one datagram per step; the
+        # The plant sends [HIL_GPS] + HIL_SENSOR, then HIL_STATE_QUATERNION, each step; the
         # three HIL types take the fast frame path, anything else pymavlink's decoder.
         for msgid, frame in frames:
             if msgid == _HIL_STATE_QUATERNION_ID:
                 # ground truth: decoded only when something reads it (ground-truth mode, flight log)
                 self.counters.truth_messages += 1
                 self._truth_raw = frame
-                self._truth_frame = frame
+                if self._logging:
+                    self._truth_log.append((self.counters.time_restarts, frame))
+                if self._advance_pending_us is not None:
+                    self._advance_with_truth()
             elif msgid in (_HIL_SENSOR_ID, _HIL_GPS_ID):
                 values = codec.unpack(HIL_SENSOR if msgid == _HIL_SENSOR_ID else HIL_GPS, frame)
                 if values is None:
@@ -295,6 +303,11 @@ class FlightController:
             elif msgid == _HIL_STATE_QUATERNION_ID and msg is not None:
                 self.counters.truth_messages += 1
                 self._truth = hil_state_quaternion_truth(HIL_STATE_QUATERNION.values_of(msg))
+                self._truth_raw = None
+                if self._logging:
+                    self._truth_log.append((self.counters.time_restarts, self._truth))
+                if self._advance_pending_us is not None:
+                    self._advance_with_truth()
         except HilDecodeError as exc:
             self.counters.rejected_messages += 1
             log.debug("rejected message %d: %s", msgid, exc)
@@ -320,6 +333,7 @@ class FlightController:
             self._att_sp = None
             self._t0_us = t_us
             self._truth_origin = None
+            self._advance_pending_us = None
             if isinstance(self.clock, LockstepClock):
                 self.clock.reset(t_us)
         if imu is not None:
@@ -331,8 +345,39 @@ class FlightController:
         if self._t0_us is None:
             self._t0_us = t_us
         if isinstance(self.clock, LockstepClock):
-            self.clock.advance(t_us)
+            if self.config.ground_truth:
+                self._advance_on_truth(self.clock, t_us)
+            else:
+                self.clock.advance(t_us)
         self._first_sensor.set()
+
+    def _advance_on_truth(self, clock: LockstepClock, t_us: int) -> None:
+        """Lockstep on ground truth: the tick of sample time ``t_us`` waits for the truth of that time.
+
+        The plant sends HIL_STATE_QUATERNION after the step's HIL_SENSOR. If a simulator sends the next
+        sample without the truth, the waiting tick runs on the truth it has (no deadlock).
+        """
+        if self._advance_pending_us is not None:
+            clock.advance(self._advance_pending_us)
+            self._advance_pending_us = None
+        truth = self._latest_truth()
+        if truth is not None and truth.timestamp_us >= t_us:
+            clock.advance(t_us)
+        else:
+            self._advance_pending_us = t_us
+
+    def _advance_with_truth(self) -> None:
+        """A truth message arrived while a tick waits for one (see :meth:`_advance_on_truth`)."""
+        pending, clock = self._advance_pending_us, self.clock
+        truth = self._latest_truth()
+        if (
+            pending is not None
+            and truth is not None
+            and truth.timestamp_us >= pending
+            and isinstance(clock, LockstepClock)
+        ):
+            self._advance_pending_us = None
+            clock.advance(pending)
 
     def _catch_up(self) -> None:
         """The estimator work of the last sensor sample that the tick did not need to wait for: the
@@ -594,49 +639,49 @@ class FlightController:
         )
 
     def _log_row(self, now_us: int, state: VehicleState, sp_pos: tuple[float, float, float]) -> None:
-        # the truth is logged as the frame it came in (decoded when the log is written, off the loop)
-        truth: bytes | GroundTruth | None = self._truth_frame if self._truth_raw is not None else self._truth
         self._rows.append((now_us, *state.pos_enu_m, *state.vel_enu_m_s, *state.q_enu_flu, *sp_pos))
-        self._row_truth.append(truth)
+        self._row_epoch.append(self.counters.time_restarts)
 
     def _logged_truth(self) -> list[tuple[float, ...]]:
-        """(lat, lon, alt, qw, qx, qy, qz) of each logged row's truth (NaN where there was none)."""
+        """(lat, lon, alt, qw, qx, qy, qz) of each logged row's truth: the latest truth of the row's
+        timeline whose time is not after the row's (NaN where there is none). Decoded here, off the loop."""
         codec = MavlinkCodec(255, 0)
         none = (math.nan,) * 7
-        cache: dict[int, tuple[float, ...]] = {}
-        out: list[tuple[float, ...]] = []
-        for item in self._row_truth:
-            if item is None:
-                out.append(none)
-                continue
-            key = id(item)
-            if key not in cache:
-                truth: GroundTruth | None
-                if isinstance(item, GroundTruth):
-                    truth = item
-                else:
-                    values = codec.unpack(HIL_STATE_QUATERNION, item)
-                    try:
-                        truth = None if values is None else hil_state_quaternion_truth(values)
-                    except HilDecodeError:
-                        truth = None
-                cache[key] = (
-                    none
-                    if truth is None
-                    else (truth.lat_deg, truth.lon_deg, truth.alt_amsl_m, *truth.q_enu_flu)
+        by_epoch: dict[int, list[tuple[int, tuple[float, ...]]]] = {}
+        for epoch, item in self._truth_log:
+            truth: GroundTruth | None
+            if isinstance(item, GroundTruth):
+                truth = item
+            else:
+                values = codec.unpack(HIL_STATE_QUATERNION, item)
+                try:
+                    truth = None if values is None else hil_state_quaternion_truth(values)
+                except HilDecodeError:
+                    truth = None
+            if truth is not None:
+                by_epoch.setdefault(epoch, []).append(
+                    (truth.timestamp_us, (truth.lat_deg, truth.lon_deg, truth.alt_amsl_m, *truth.q_enu_flu))
                 )
-            out.append(cache[key])
+        times: dict[int, list[int]] = {}
+        for epoch, entries in by_epoch.items():
+            entries.sort(key=lambda e: e[0])
+            times[epoch] = [t for t, _ in entries]
+        out: list[tuple[float, ...]] = []
+        for row, epoch in zip(self._rows, self._row_epoch, strict=True):
+            i = bisect.bisect_right(times.get(epoch, []), row[0]) - 1
+            out.append(by_epoch[epoch][i][1] if i >= 0 else none)
         return out
 
     def _busy_poll(self, now_us: int, budget_us: int) -> None:
-        """Read the simulator socket directly until a sensor sample moves time past ``now_us`` or
+        """Read the simulator socket directly until the lockstep clock moves past ``now_us`` or
         ``budget_us`` passes."""
         sock = self._sim_sock
         if sock is None:
             return
         deadline = time.perf_counter() + budget_us * 1e-6
         recv = sock.recvfrom
-        while self._sensor_time_us <= now_us:
+        clock = self.clock
+        while clock.now_us() <= now_us:
             try:
                 data, addr = recv(65536)
             except BlockingIOError:

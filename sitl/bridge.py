@@ -236,18 +236,22 @@ class PlantServer:
         )
 
     def _publish(self, state: PlantState) -> None:
-        """One datagram: [HIL_GPS] + HIL_STATE_QUATERNION + HIL_SENSOR of ``state``."""
+        """Two datagrams: [HIL_GPS] + HIL_SENSOR of ``state``, then its HIL_STATE_QUATERNION.
+
+        The sensors go first: they are what the controller waits for in lockstep, and the ground
+        truth (geodetic conversion and packing) is made while the controller computes.
+        """
         target, transport = self._link.peer, self._link.transport
         if target is None or transport is None:
             return
         codec = self.codec
         readings = self.sensors.sample(state)
-        truth = pack_hil_state_quaternion(codec, self._truth(state))
         sensor = pack_hil_sensor(codec, readings.imu, readings.mag, readings.baro)
         if readings.gps is not None:
-            transport.sendto(pack_hil_gps(codec, readings.gps) + truth + sensor, target)
+            transport.sendto(pack_hil_gps(codec, readings.gps) + sensor, target)
         else:
-            transport.sendto(truth + sensor, target)
+            transport.sendto(sensor, target)
+        transport.sendto(pack_hil_state_quaternion(codec, self._truth(state)), target)
 
     def _busy_poll(self, answered: asyncio.Future[None], budget_us: int) -> None:
         """Read the socket directly until ``answered`` is done or ``budget_us`` passes (see config)."""

@@ -102,6 +102,23 @@ def test_yaw_setpoint_across_180_turns_the_short_way(tmp_path: Path, frame: str)
     assert abs(math.remainder(final - math.radians(-170), 2 * math.pi)) < math.radians(3)
 
 
+def test_ground_truth_mode_flies_on_the_truth_of_each_step(tmp_path: Path) -> None:
+    # GIVEN --ground-truth: the plant sends each step's HIL_STATE_QUATERNION after its HIL_SENSOR
+    fly(tmp_path, "0:0,0,5;6:5,0,5", 14.0, seed=2, autopilot_args=("--ground-truth",))
+    f = read_csv(tmp_path / "flight.csv")
+    # THEN every tick flew on the truth of its own time (the logged state is that truth), not the
+    # previous step's (which would lag by 4 ms: centimetres at the 2 m/s of the move)
+    for axis in ("x", "y", "z"):
+        gap = np.abs(np.array(f[f"{axis}_enu_m"]) - np.array(f[f"truth_{axis}_enu_m"]))
+        assert float(np.max(gap)) < 1e-6, axis
+    assert float(np.max(np.abs(np.diff(f["x_enu_m"])))) > 0.004  # it did move fast enough to tell
+    summary = read_json(tmp_path / "summary.json")
+    # and waiting for the truth skipped no tick: one per 4 ms step
+    assert abs(summary["loop_health"]["ticks"] - 14.0 * 250) <= 1, summary["loop_health"]
+    assert summary["loop_health"]["overruns"] == 0
+    assert abs(f["x_enu_m"][-1] - 5.0) < 0.3 and abs(f["z_enu_m"][-1] - 5.0) < 0.3
+
+
 def test_same_seed_is_bit_identical_and_seeds_differ(tmp_path: Path) -> None:
     runs = {}
     for name, seed in (("a", 11), ("b", 11), ("c", 12)):
