@@ -331,6 +331,8 @@ class PlantServer:
             link.answered = answered
             link.waiting_for_us = state.time_us
             self._publish(state)
+            if cfg.truth_log is not None:
+                self._log_truth(state)  # after the publish: off the lockstep path
             yielded = False
             if cfg.busy_poll_us > 0 and controller_present and not answered.done():
                 # the event loop's turn comes now, while the controller computes, not between the
@@ -363,11 +365,6 @@ class PlantServer:
                 pace_origin_wall_us, pace_origin_sim_us = wall.now_us(), state.time_us
             self.state = self.plant.advance(state, self._rotor_command(), step_s)
             self.counters.steps += 1
-            if cfg.truth_log is not None:
-                s = self.state
-                self._truth_rows.append(
-                    (s.time_us, *s.pos_enu_m, *s.vel_enu_m_s, *s.q_enu_flu, *s.rate_flu_rad_s)
-                )
             # pacing: real time while no lockstep controller is present, F × real time when asked
             factor = (
                 cfg.speed_factor
@@ -379,6 +376,12 @@ class PlantServer:
                 await wall.sleep_until(due)
             elif not yielded:
                 await asyncio.sleep(0)  # let the receive callbacks run between steps
+        rows = self._truth_rows
+        if cfg.truth_log is not None and (not rows or rows[-1][0] != self.state.time_us):
+            self._log_truth(self.state)  # the state after the last step, never published
+
+    def _log_truth(self, s: PlantState) -> None:
+        self._truth_rows.append((s.time_us, *s.pos_enu_m, *s.vel_enu_m_s, *s.q_enu_flu, *s.rate_flu_rad_s))
 
     def _write_outputs(self) -> None:
         cfg = self.config
