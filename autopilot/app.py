@@ -5,13 +5,16 @@ One :class:`asyncio.TaskGroup` owns the named tasks:
 * ``control`` — the attitude loop, mixer and actuator output at ``LOOP_ATT_HZ``, and the position loop
   every ``LOOP_ATT_HZ / LOOP_POS_HZ`` ticks. It sleeps on the injected :class:`~autopilot.clock.Clock`:
   in lockstep the simulator's HIL_SENSOR time wakes it, in wall mode a timerfd does. Tick lateness goes
-  into :class:`~autopilot.health.LoopHealth`.
+  into :class:`~autopilot.health.LoopHealth`. After the actuator output, not before it, come the
+  estimator's filter work (:meth:`FlightController._catch_up`), the position step (its setpoint flies
+  from the next tick) and the telemetry: in lockstep they overlap the plant's step.
 * ``sim-heartbeat`` — a 1 Hz HEARTBEAT to the simulator (it serves whoever sends one).
 * ``sim-watchdog`` — wall-clock watchdog: simulated time stops when the simulator dies, so only the wall
   clock can notice; reported within ``sim_timeout_s`` (+ one 20 ms check period).
 
-Sensor datagrams are handled in the datagram callback itself (decode → estimator → clock advance), so
-the estimator has the sample of time t before the control tick of time t runs. No threads.
+Sensor datagrams are handled in the datagram callback itself (decode → estimator IMU propagation →
+clock advance), so the estimator's output has the sample of time t before the control tick of time t
+runs. No threads.
 """
 
 from __future__ import annotations
