@@ -182,7 +182,9 @@ def cpu_delta_s(t0: ProcTable, t1: ProcTable, pids: set[int]) -> float:
     A process absent from ``t0`` (or a reused pid, told by its start time) counts from zero. One that
     ended in between is counted through its parent's reaped-children time, less what it had used by
     ``t0`` (exact when its parent reaped it; a reparented orphan may be missed or misattributed, which
-    only concerns processes that are not ours).
+    only concerns processes that are not ours). What is taken off a parent is capped at the growth of
+    its reaped-children time: a parent that ignores SIGCHLD never collects its children's time, and
+    without the cap their part before ``t0`` would be taken off twice, down to a negative figure.
     """
 
     def same(pid: int) -> bool:
@@ -196,9 +198,13 @@ def cpu_delta_s(t0: ProcTable, t1: ProcTable, pids: set[int]) -> float:
             continue
         then = t0[pid] if same(pid) else None
         total += now.own_s + now.reaped_s - (then.own_s + then.reaped_s if then is not None else 0.0)
+    ended: dict[int, float] = {}  # per parent: the part before t0 of its children that ended since
     for pid, then in t0.items():
         if not same(pid) and then.ppid in pids and same(then.ppid):
-            total -= then.own_s + then.reaped_s  # ended in the window: only its part after t0 counts
+            ended[then.ppid] = ended.get(then.ppid, 0.0) + then.own_s + then.reaped_s
+    for ppid, before_s in ended.items():
+        reaped_growth_s = t1[ppid].reaped_s - t0[ppid].reaped_s
+        total -= min(before_s, max(0.0, reaped_growth_s))  # ended in the window: only the part after t0
     return total
 
 
