@@ -56,8 +56,15 @@ _V2_HEADER = struct.Struct("<BBBBBBBHB")
 _CRC = struct.Struct("<H")
 
 
+# pymavlink's CRC class calls fastcrc's native function when fastcrc is installed; calling that
+# function directly saves the class's per-call Python work (about 0.7 µs of 1 µs, twice per lockstep step)
+_MCRF4XX: Any = getattr(mavlink2, "mcrf4xx", None)
+
+
 def _x25(data: bytes) -> int:
-    """X.25 / MCRF4XX checksum, computed by pymavlink's own CRC class (native via fastcrc when present)."""
+    """X.25 / MCRF4XX checksum, as pymavlink computes it (native via fastcrc when present)."""
+    if _MCRF4XX is not None:
+        return int(_MCRF4XX(data, 0xFFFF))
     return int(mavlink2.x25crc(data).crc)
 
 

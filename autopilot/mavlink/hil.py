@@ -298,8 +298,12 @@ _ZERO12 = (0.0,) * 12
 
 def hil_actuator_controls_values(frame: Frame, out: ActuatorOutputs) -> Values:
     """HIL_ACTUATOR_CONTROLS wire values: rotors in wire order, all zero when disarmed (PX4 PWMSim)."""
-    motors = seed_to_wire(frame, out.rotor_norm) if out.armed else (0.0, 0.0, 0.0, 0.0)
-    m0, m1, m2, m3 = (min(1.0, max(0.0, m)) for m in motors)
+    a, b, c, d = seed_to_wire(frame, out.rotor_norm) if out.armed else (0.0, 0.0, 0.0, 0.0)
+    # clamped to [0, 1], NaN → 0 (written out, not a generator: this runs at the loop rate)
+    m0 = a if 0.0 <= a <= 1.0 else (1.0 if a > 1.0 else 0.0)
+    m1 = b if 0.0 <= b <= 1.0 else (1.0 if b > 1.0 else 0.0)
+    m2 = c if 0.0 <= c <= 1.0 else (1.0 if c > 1.0 else 0.0)
+    m3 = d if 0.0 <= d <= 1.0 else (1.0 if d > 1.0 else 0.0)
     mode = _CUSTOM_MODE_ENABLED | (_ARMED if out.armed else 0)
     # wire order: time_usec, flags, controls[16], mode
     return (out.timestamp_us, _LOCKSTEP if out.lockstep else 0, m0, m1, m2, m3, *_ZERO12, mode)

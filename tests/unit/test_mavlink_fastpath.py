@@ -14,6 +14,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.airframe import Frame
+from autopilot.mavlink import codec as codec_module
 from autopilot.mavlink.codec import FastSpec, MavlinkCodec, split_frames
 from autopilot.mavlink.hil import (
     HIL_ACTUATOR_CONTROLS,
@@ -156,3 +157,11 @@ def test_hil_helpers_pack_what_the_object_api_encodes() -> None:
     assert avalues is not None
     assert hil_actuator_outputs(Frame.X, avalues) == decode_hil_actuator_controls(Frame.X, amsg)
     assert HIL_SENSOR.msgid == mavlink2.MAVLINK_MSG_ID_HIL_SENSOR
+
+
+def test_checksum_is_pymavlinks_x25_on_seeded_random_data() -> None:
+    rng = random.Random(7)
+    for n in (0, 1, 2, 9, 60, 255, 280):
+        for _ in range(20):
+            data = bytes(rng.randrange(256) for _ in range(n))
+            assert codec_module._x25(data) == mavlink2.x25crc(data).crc

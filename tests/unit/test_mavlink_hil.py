@@ -121,3 +121,13 @@ def test_disarmed_sends_zeros_and_bad_values_become_safe() -> None:
     bad = codec.mav.hil_actuator_controls_encode(0, [math.nan, 2.0, -1.0, 0.5] + [0.0] * 12, 129, 1)
     out = decode_hil_actuator_controls(Frame.X, wire(bad))
     assert sorted(out.rotor_norm) == [0.0, 0.0, 0.5, 1.0]
+
+
+@pytest.mark.parametrize("frame", [Frame.X, Frame.PLUS])
+def test_outgoing_rotor_values_are_clamped_to_0_1_and_nan_is_0(frame: Frame) -> None:
+    codec = MavlinkCodec(1, 1)
+    norms = (math.nan, 2.0, -1.0, 0.5)  # seed rotors 1..4
+    out = ActuatorOutputs(0, norms, armed=True, lockstep=True)
+    msg = wire(encode_hil_actuator_controls(codec, frame, out))
+    back = decode_hil_actuator_controls(frame, msg)
+    assert back.rotor_norm == (0.0, 1.0, 0.0, 0.5)  # seed order again, each value made safe
