@@ -209,10 +209,9 @@ class FlightController:
         self._nav_out: NavOutput | None = None
         self._refused = False  # the position law refused the last setpoint: rotors stop, not idle
         self._gps: GpsSample | None = None
-        # estimator work deferred past the tick (see _catch_up)
-        self._estimator_behind = False
-        self._deferred_mag: MagSample | None = None
-        self._deferred_baro: BaroSample | None = None
+        # the last sensor sample's magnetometer and baro readings while its estimator work waits for
+        # the tick to pass (None: nothing waits; see _catch_up)
+        self._deferred: tuple[MagSample | None, BaroSample | None] | None = None
         self._frame: LocalFrame | None = None
         self._rotor_norm: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
         self._thrust_norm = 0.0
@@ -275,10 +274,7 @@ class FlightController:
                 # ground truth: decoded only when something reads it (ground-truth mode, flight log)
                 self.counters.truth_messages += 1
                 self._truth_raw = frame
-                if self._logging:
-                    self._truth_log.append((self.counters.time_restarts, frame))
-                if self._advance_pending_us is not None:
-                    self._advance_with_truth()
+                self._on_truth(frame)
             elif msgid in (_HIL_SENSOR_ID, _HIL_GPS_ID):
                 values = codec.unpack(HIL_SENSOR if msgid == _HIL_SENSOR_ID else HIL_GPS, frame)
                 if values is None:
@@ -307,10 +303,7 @@ class FlightController:
                 self.counters.truth_messages += 1
                 self._truth = hil_state_quaternion_truth(HIL_STATE_QUATERNION.values_of(msg))
                 self._truth_raw = None
-                if self._logging:
-                    self._truth_log.append((self.counters.time_restarts, self._truth))
-                if self._advance_pending_us is not None:
-                    self._advance_with_truth()
+                self._on_truth(self._truth)
         except HilDecodeError as exc:
             self.counters.rejected_messages += 1
             log.debug("rejected message %d: %s", msgid, exc)
@@ -342,8 +335,7 @@ class FlightController:
         if imu is not None:
             self.estimator.propagate_imu(imu)
         # the filters, magnetometer and baro wait until the tick has sent the actuators (_catch_up)
-        self._deferred_mag, self._deferred_baro = mag, baro
-        self._estimator_behind = True
+        self._deferred = (mag, baro)
         self._sensor_time_us = t_us
         if self._t0_us is None:
             self._t0_us = t_us
@@ -360,17 +352,20 @@ class FlightController:
         The plant sends HIL_STATE_QUATERNION after the step's HIL_SENSOR. If a simulator sends the next
         sample without the truth, the waiting tick runs on the truth it has (no deadlock).
         """
-        if self._advance_pending_us is not None:
+        if self._advance_pending_us is not None:  # the simulator moved on without that truth
             clock.advance(self._advance_pending_us)
-            self._advance_pending_us = None
-        truth = self._latest_truth()
-        if truth is not None and truth.timestamp_us >= t_us:
-            clock.advance(t_us)
-        else:
-            self._advance_pending_us = t_us
+        self._advance_pending_us = t_us
+        self._advance_if_truth()
 
-    def _advance_with_truth(self) -> None:
-        """A truth message arrived while a tick waits for one (see :meth:`_advance_on_truth`)."""
+    def _on_truth(self, item: bytes | GroundTruth) -> None:
+        """A ground-truth message (raw frame or decoded) arrived: log it, release a waiting tick."""
+        if self._logging:
+            self._truth_log.append((self.counters.time_restarts, item))
+        if self._advance_pending_us is not None:
+            self._advance_if_truth()
+
+    def _advance_if_truth(self) -> None:
+        """Advance the lockstep clock to the waiting tick once the truth of its time is here."""
         pending, clock = self._advance_pending_us, self.clock
         truth = self._latest_truth()
         if (
@@ -391,13 +386,13 @@ class FlightController:
         whose corrections come from a filter running behind). The filter sees the same sequence of
         operations as with the sample's readings fed at once.
         """
-        if not self._estimator_behind:
+        deferred = self._deferred
+        if deferred is None:
             return
-        self._estimator_behind = False
+        self._deferred = None
         est = self.estimator
         est.run_filters()
-        mag, baro = self._deferred_mag, self._deferred_baro
-        self._deferred_mag = self._deferred_baro = None
+        mag, baro = deferred
         if mag is not None:
             est.on_mag(mag)
         if baro is not None:
@@ -591,8 +586,7 @@ class FlightController:
     def _reboot(self) -> None:
         """PREFLIGHT_REBOOT (disarmed only): a soft restart of estimator, navigator and control."""
         log.warning("reboot requested: resetting estimator, navigator and controller")
-        self._estimator_behind = False  # the deferred readings belong to the old estimate
-        self._deferred_mag = self._deferred_baro = None
+        self._deferred = None  # the deferred readings belong to the old estimate
         self.estimator.reset()
         self._estimate_ready = False
         self.navigator.reset()  # in place: the MAVLink services hold this navigator

@@ -380,8 +380,10 @@ class PlantServer:
         if cfg.truth_log is not None and (not rows or rows[-1][0] != self.state.time_us):
             self._log_truth(self.state)  # the state after the last step, never published
 
-    def _log_truth(self, s: PlantState) -> None:
-        self._truth_rows.append((s.time_us, *s.pos_enu_m, *s.vel_enu_m_s, *s.q_enu_flu, *s.rate_flu_rad_s))
+    def _log_truth(self, state: PlantState) -> None:
+        self._truth_rows.append(
+            (state.time_us, *state.pos_enu_m, *state.vel_enu_m_s, *state.q_enu_flu, *state.rate_flu_rad_s)
+        )
 
     def _write_outputs(self) -> None:
         cfg = self.config
