@@ -6,8 +6,10 @@ One :class:`asyncio.TaskGroup` owns the named tasks:
   every ``LOOP_ATT_HZ / LOOP_POS_HZ`` ticks. It sleeps on the injected :class:`~autopilot.clock.Clock`:
   in lockstep the simulator's HIL_SENSOR time wakes it, in wall mode a timerfd does. Tick lateness goes
   into :class:`~autopilot.health.LoopHealth`. After the actuator output, not before it, come the
-  estimator's filter work (:meth:`FlightController._catch_up`), the position step (its setpoint flies
-  from the next tick) and the telemetry: in lockstep they overlap the plant's step.
+  estimator's filter work (:meth:`FlightController._catch_up`), the position loop's work (its
+  setpoint flies from the next tick; the navigator and the position law run in consecutive ticks, see
+  :meth:`FlightController._position_work`) and the telemetry: in lockstep they overlap the plant's
+  step.
 * ``sim-heartbeat`` — a 1 Hz HEARTBEAT to the simulator (it serves whoever sends one).
 * ``sim-watchdog`` — wall-clock watchdog: simulated time stops when the simulator dies, so only the wall
   clock can notice; reported within ``sim_timeout_s`` (+ one 20 ms check period).
@@ -90,6 +92,7 @@ _HIL_STATE_QUATERNION_ID = HIL_STATE_QUATERNION.msgid
 _HIL_SENSOR_ID = HIL_SENSOR.msgid
 _HIL_GPS_ID = HIL_GPS.msgid
 _SENSOR_ID_INDEX = HIL_SENSOR.index("id")
+_YIELD_MAX_S = 0.001  # lockstep with busy polling: the event loop runs at least this often [s, wall]
 _DT_CLAMP = (0.2, 5.0)  # position-loop dt is clamped to this multiple range of its nominal period (PX4 style)
 
 
@@ -196,6 +199,7 @@ class FlightController:
         self._truth_origin: tuple[float, float, float] | None = None
         self._att_sp: AttitudeSetpoint | None = None
         self._last_pos_us: int | None = None
+        self._last_nav_us: int | None = None
         self._rows: list[tuple[float, ...]] = []
         self._row_epoch: list[int] = []  # the simulator timeline (time restarts so far) of each row
         # every ground-truth message received while logging, with its timeline; paired with the rows
@@ -224,6 +228,7 @@ class FlightController:
         self._mission_report: tuple[int, int] | None = None
         self._cpu_t0: tuple[float, float] | None = None
         self._sim_sock: socket.socket | None = None
+        self._yielded_s = 0.0  # perf_counter() of the control task's last yield (busy polling)
         if config.links:
             sysid = 1 + config.instance
             self.params_service = ParamService(
@@ -481,33 +486,58 @@ class FlightController:
         self._thrust_norm = 0.0
         self._send_actuators(norm, armed=idle)
 
-    def _tick(self, k: int, now_us: int) -> bool:
+    def _tick(self, k: int, now_us: int) -> bool:  # noqa: ARG002 - k kept for the profilers' hooks
         """One attitude-loop period: the attitude step and the actuator output.
 
-        The position step of a position period runs after the output (the caller runs it when this
-        returns True), so its attitude setpoint takes effect from the next period, as PX4's attitude
-        controller flies the latest setpoint the position controller published. With nothing to fly
-        yet (start, motors stopped) the position step runs first, in this period.
+        The position loop's work runs after the output (:meth:`_position_work`), so its attitude
+        setpoint takes effect from the next period, as PX4's attitude controller flies the latest
+        setpoint the position controller published. With nothing to fly yet (start, motors stopped)
+        the whole position step runs first, in this period, and True is returned.
         """
         state = self._state()
-        position_due = k % self.pos_every == 0
+        ran = False
         if self._att_sp is None or self._nav_out is None:
             self._position_step(now_us, state)
-            position_due = False
+            ran = True
         self._attitude_step(now_us, state)
-        return position_due
+        return ran
+
+    def _position_work(self, k: int, now_us: int) -> None:
+        """The position loop's share of period ``k``, after the actuator output.
+
+        With the position loop at 1/n of the attitude rate, the navigator runs in the period before
+        a position period (k ≡ n − 1 mod n) and the position law in the position period (k ≡ 0):
+        the two halves fill two of the windows in which the plant steps instead of overflowing one.
+        The law acts on the state of its own period; the trajectory setpoint it follows is one
+        attitude period older. At n = 1 both run in every period.
+        """
+        n = self.pos_every
+        if n == 1:
+            self._position_step(now_us, self._state())
+        elif k % n == 0:
+            self._position_law(now_us, self._state())
+        elif k % n == n - 1:
+            self._navigate(now_us, self._state())
+
+    def _dt_s(self, now_us: int, last_us: int | None) -> float:
+        """Time since ``last_us`` [s], the nominal position period without one, clamped (PX4 style)."""
+        nominal = self.pos_every * self.period_us / 1e6
+        dt = nominal if last_us is None else (now_us - last_us) / 1e6
+        return min(_DT_CLAMP[1] * nominal, max(_DT_CLAMP[0] * nominal, dt))
 
     def _position_step(self, now_us: int, state: VehicleState | None) -> None:
-        """Navigator and position law: the next attitude setpoint (None: the motors stop)."""
-        nominal = self.pos_every * self.period_us / 1e6
-        dt = nominal if self._last_pos_us is None else (now_us - self._last_pos_us) / 1e6
-        dt = min(_DT_CLAMP[1] * nominal, max(_DT_CLAMP[0] * nominal, dt))
-        self._last_pos_us = now_us
+        """Navigator and position law at once: the next attitude setpoint (None: the motors stop)."""
+        self._navigate(now_us, state)
+        self._position_law(now_us, state)
+
+    def _navigate(self, now_us: int, state: VehicleState | None) -> None:
+        """The navigator half: modes, commands and the trajectory setpoint (``_nav_out``)."""
+        dt = self._dt_s(now_us, self._last_nav_us)
+        self._last_nav_us = now_us
         self._script_input(now_us, state)
         spec = self._att_sp.thrust_acc_enu_m_s2[2] if self._att_sp is not None else 0.0
         out = self.navigator.update(now_us, state, dt, spec / _G)
         self._nav_out = out
-        self._refused = False
         for text in out.events:
             log.info("%s", text)
             if self.ground is not None:
@@ -515,7 +545,16 @@ class FlightController:
         if out.armed:
             self._armed_time_s += dt
         self._report_mission()
-        if out.attitude is not None and state is not None:
+
+    def _position_law(self, now_us: int, state: VehicleState | None) -> None:
+        """The position-law half: the attitude setpoint for the navigator's latest output."""
+        dt = self._dt_s(now_us, self._last_pos_us)
+        self._last_pos_us = now_us
+        out = self._nav_out
+        self._refused = False
+        if out is None:
+            self._att_sp = None
+        elif out.attitude is not None and state is not None:
             # offboard attitude: the position loop is bypassed; collective thrust → specific thrust
             q_d, thrust_norm = out.attitude
             spec = thrust_norm * 4.0 * self.vehicle.thrust_max_per_rotor_n / self.vehicle.mass_kg
@@ -547,9 +586,9 @@ class FlightController:
         w_max = self.vehicle.rotor_speed_max_rad_s
         s = cmd.speed_rad_s
         norm = (s[0] / w_max, s[1] / w_max, s[2] / w_max, s[3] / w_max)
+        self._send_actuators(norm, armed=True)
         self._rotor_norm = norm
         self._thrust_norm = sum(cmd.thrust_n) / (4.0 * self.vehicle.thrust_max_per_rotor_n)
-        self._send_actuators(norm, armed=True)
         if self.config.log_dir is not None and self._last_sp is not None:
             self._log_row(now_us, state, self._last_sp.pos_enu_m or (math.nan, math.nan, math.nan))
 
@@ -671,7 +710,7 @@ class FlightController:
 
     def _busy_poll(self, now_us: int, budget_us: int) -> None:
         """Read the simulator socket directly until the lockstep clock moves past ``now_us`` or
-        ``budget_us`` passes."""
+        ``budget_us`` passes (0: read what is there and return)."""
         sock = self._sim_sock
         if sock is None:
             return
@@ -705,17 +744,24 @@ class FlightController:
                 continue
             now_us = self.clock.now_us()
             self.health.record(next_us, now_us)
-            position_due = self._tick(k, now_us)
-            # after the output, off the critical path: the estimator's filter work, the position step
+            ran = self._tick(k, now_us)
+            # after the output, off the critical path: the estimator's filter work, the position loop
             self._catch_up()
-            if position_due:
-                self._position_step(now_us, self._state())
+            if not ran:
+                self._position_work(k, now_us)
             if self.ground is not None:
                 self.ground.poll_if_due()  # telemetry right after a tick, never just before one
             if busy:
-                # the other tasks' turn comes now, while the plant steps, not between the next sample
-                # and the tick (the critical path of a lockstep step)
-                await asyncio.sleep(0)
+                # The other tasks' turn comes now, while the plant steps, not between the next sample
+                # and the tick (the critical path of a lockstep step); but not when the sample is
+                # already here (this period's work outlasted the plant's step), unless they have
+                # waited _YIELD_MAX_S of wall time. They only serve links and timers; the flight
+                # state moves with the samples alone, so when they run changes no trajectory.
+                self._busy_poll(now_us, 0)
+                wall_s = time.perf_counter()
+                if self.clock.now_us() <= now_us or wall_s - self._yielded_s >= _YIELD_MAX_S:
+                    self._yielded_s = wall_s
+                    await asyncio.sleep(0)
                 self._busy_poll(now_us, busy)
             k += 1
             next_us += self.period_us

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,6 +46,7 @@ IntArray = NDArray[np.int64]
 
 Vec4 = tuple[float, float, float, float]
 _N = 18  # pos 3, vel 3, quat 4, rate 3, rotor speeds 4, energy 1
+_PLAN_CACHE_SIZE = 16  # distinct advance durations remembered (a plant steps by one period)
 _G = STANDARD_GRAVITY_M_S2
 
 
@@ -75,6 +76,9 @@ class PlantState:
     energy_used_wh: float
     specific_force_flu_m_s2: Vec3
     on_ground: bool
+    # The kernel's own copy of flat() (set by the Plant that made the state; None otherwise, e.g.
+    # after dataclasses.replace): the next advance reads it instead of rebuilding an array.
+    _flat_array: FloatArray | None = field(default=None, init=False, compare=False, repr=False)
 
     def flat(self) -> tuple[float, ...]:
         """The 18 integrated states as one tuple."""
@@ -263,6 +267,35 @@ def _advance(y: FloatArray, cmd: FloatArray, n: int, h: float, P: FloatArray, F:
         sf[2] = (fo[0] + fo[6]) * inv_m
 
 
+def _clamp_speed(w: float, w_max: float) -> float:
+    """A commanded rotor speed within ``[0, w_max]``; NaN or ±Inf → 0 (a broken command stops the rotor)."""
+    if not math.isfinite(w):
+        return 0.0
+    return min(w_max, max(0.0, w))
+
+
+def _step(y0: FloatArray, c0: float, c1: float, c2: float, c3: float, w_max: float, n: int, h: float,
+          ground_z: float, P: FloatArray, F: IntArray) -> FloatArray:  # fmt: skip
+    """One :meth:`Plant.advance` in one call: a copy of the 18 states ``y0`` (ENU z absolute) advanced by
+    ``n`` RK4 sub-steps of ``h`` s with the clamped command held, followed by the specific force at the
+    end, then 1.0 if it rests on the ground, else 0.0 (22 values). The kernel integrates z above the
+    ground, hence the shift in and out."""
+    out = np.empty(_N + 4)
+    y = out[:_N]
+    for i in range(_N):
+        y[i] = y0[i]
+    y[2] -= ground_z
+    cmd = np.empty(4)
+    cmd[0] = _clamp_speed(c0, w_max)
+    cmd[1] = _clamp_speed(c1, w_max)
+    cmd[2] = _clamp_speed(c2, w_max)
+    cmd[3] = _clamp_speed(c3, w_max)
+    _advance(y, cmd, n, h, P, F, out[_N : _N + 3])
+    out[_N + 3] = 1.0 if F[3] and y[2] <= 0.0 and y[5] <= 0.0 else 0.0
+    y[2] += ground_z
+    return out
+
+
 def _derivative_public(y: FloatArray, cmd: FloatArray, P: FloatArray, F: IntArray, dy: FloatArray) -> None:
     fo = np.empty(17)
     _derivative(y, cmd, P, F, fo, dy)
@@ -277,6 +310,8 @@ try:  # compile the kernel once per machine (cached next to this file)
     _resting = _jit(_resting)
     _ground_contact = _jit(_ground_contact)
     _advance = _jit(_advance)
+    _clamp_speed = _jit(_clamp_speed)
+    _step = _jit(_step)
     _derivative_public = _jit(_derivative_public)
     COMPILED = True
 except ImportError:  # pragma: no cover - numba is a declared dependency; this keeps the module importable
@@ -327,7 +362,7 @@ class Plant:
         ground_z_m: height of the ground in ENU [m].
     """
 
-    __slots__ = ("_F", "_P", "ground_z_m", "substep_s", "vehicle")
+    __slots__ = ("_F", "_P", "_plans", "_w_max", "ground_z_m", "substep_s", "vehicle")
 
     def __init__(self, vehicle: Vehicle, *, substep_s: float = 0.001, ground_z_m: float = 0.0) -> None:
         if not (substep_s > 0.0 and math.isfinite(substep_s)):
@@ -336,6 +371,8 @@ class Plant:
         self.substep_s = substep_s
         self.ground_z_m = ground_z_m
         self._P, self._F = _pack(vehicle)
+        self._w_max = vehicle.rotor_speed_max_rad_s
+        self._plans: dict[float, tuple[int, float, int]] = {}
 
     def initial_state(
         self,
@@ -350,9 +387,11 @@ class Plant:
     ) -> PlantState:
         """A state at rest (by default on the ground at the origin, nose along ``yaw_rad``)."""
         q = q_enu_flu if q_enu_flu is not None else euler_to_quat(0.0, 0.0, yaw_rad)
-        rel = (pos_enu_m[0], pos_enu_m[1], pos_enu_m[2] - self.ground_z_m)
-        y = np.array([*rel, *vel_enu_m_s, *q, *rate_flu_rad_s, *rotor_speed_rad_s, 0.0])
-        return self._integrate(y, np.array(rotor_speed_rad_s, dtype=np.float64), 0, 0.0, time_us)
+        y = np.array([*pos_enu_m, *vel_enu_m_s, *q, *rate_flu_rad_s, *rotor_speed_rad_s, 0.0])
+        w = rotor_speed_rad_s
+        # no sub-steps: the ground projection and the specific force of the state as given
+        out = _step(y, w[0], w[1], w[2], w[3], math.inf, 0, 0.0, self.ground_z_m, self._P, self._F)
+        return self._to_state(out, time_us)
 
     def derivative(self, state: PlantState, rotor_speed_cmd_rad_s: Vec4) -> tuple[float, ...]:
         """ẏ of the 18 flat states at ``state`` (for tests and analysis)."""
@@ -369,43 +408,54 @@ class Plant:
 
         Args:
             state: state at the start.
-            rotor_speed_cmd_rad_s: commanded ω_1..ω_4 [rad/s], seed numbering; clipped to [0, ω_max].
+            rotor_speed_cmd_rad_s: commanded ω_1..ω_4 [rad/s], seed numbering; clipped to [0, ω_max],
+                NaN or ±Inf → 0.
             duration_s: how long to integrate [s]; split into whole RK4 sub-steps of at most
                 ``substep_s``.
 
         Returns:
             The state at ``time_us + duration``.
         """
+        plan = self._plans.get(duration_s)
+        if plan is None:
+            plan = self._plan(duration_s)
+        n, h, dt_us = plan
+        if len(rotor_speed_cmd_rad_s) != 4:
+            raise ValueError("expected four rotor-speed commands")
+        c0, c1, c2, c3 = rotor_speed_cmd_rad_s
+        y = state._flat_array
+        if y is None:
+            y = np.array(state.flat())
+        out = _step(y, c0, c1, c2, c3, self._w_max, n, h, self.ground_z_m, self._P, self._F)
+        return self._to_state(out, state.time_us + dt_us)
+
+    def _plan(self, duration_s: float) -> tuple[int, float, int]:
+        """Sub-step count, sub-step [s] and duration [µs] of an advance by ``duration_s`` (cached: the
+        plant steps by one fixed period)."""
         if not (duration_s >= 0.0 and math.isfinite(duration_s)):
             raise ValueError(f"duration_s must be finite and >= 0, got {duration_s}")
-        w_max = self.vehicle.rotor_speed_max_rad_s
-        c = [0.0 if not math.isfinite(w) else min(w_max, max(0.0, w)) for w in rotor_speed_cmd_rad_s]
-        if len(c) != 4:
-            raise ValueError("expected four rotor-speed commands")
         n = max(1, math.ceil(duration_s / self.substep_s - 1e-9)) if duration_s > 0.0 else 0
-        h = duration_s / n if n else 0.0
-        y = np.array(state.flat())
-        y[2] -= self.ground_z_m
-        return self._integrate(y, np.array(c), n, h, state.time_us + round(duration_s * 1e6))
+        plan = (n, duration_s / n if n else 0.0, round(duration_s * 1e6))
+        if len(self._plans) < _PLAN_CACHE_SIZE:
+            self._plans[duration_s] = plan
+        return plan
 
-    def _integrate(self, y: FloatArray, cmd: FloatArray, n: int, h: float, time_us: int) -> PlantState:
-        sf = np.empty(3)
-        _advance(y, cmd, n, h, self._P, self._F, sf)
-        return self._to_state(y.tolist(), (float(sf[0]), float(sf[1]), float(sf[2])), time_us)
-
-    def _to_state(self, y: list[float], sf: Vec3, time_us: int) -> PlantState:
-        on_ground = self.vehicle.options.ground_contact and y[2] <= 0.0 and y[5] <= 0.0
-        return PlantState(
-            time_us=time_us,
-            pos_enu_m=(y[0], y[1], y[2] + self.ground_z_m),
-            vel_enu_m_s=(y[3], y[4], y[5]),
-            q_enu_flu=(y[6], y[7], y[8], y[9]),
-            rate_flu_rad_s=(y[10], y[11], y[12]),
-            rotor_speed_rad_s=(y[13], y[14], y[15], y[16]),
-            energy_used_wh=y[17],
-            specific_force_flu_m_s2=sf,
-            on_ground=on_ground,
+    def _to_state(self, out: FloatArray, time_us: int) -> PlantState:
+        """The state of the kernel's output values (see ``_step``)."""
+        y = out.tolist()
+        state = PlantState(
+            time_us,
+            (y[0], y[1], y[2]),
+            (y[3], y[4], y[5]),
+            (y[6], y[7], y[8], y[9]),
+            (y[10], y[11], y[12]),
+            (y[13], y[14], y[15], y[16]),
+            y[17],
+            (y[18], y[19], y[20]),
+            y[21] != 0.0,
         )
+        object.__setattr__(state, "_flat_array", out[:_N])  # frozen: set once, by its maker
+        return state
 
 
 __all__ = ["QUAT_IDENTITY", "Plant", "PlantState"]

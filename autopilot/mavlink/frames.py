@@ -103,14 +103,19 @@ def seed_to_wire(
     )
 
 
+# The inverse permutation: seed rotor i (0-based) is on wire channel _SEED_CHANNEL[frame][i].
+_SEED_CHANNEL: dict[Frame, tuple[int, int, int, int]] = {
+    frame: (order.index(1), order.index(2), order.index(3), order.index(4))
+    for frame, order in WIRE_TO_SEED.items()
+}
+
+
 def wire_to_seed(
     frame: Frame, outputs: tuple[float, float, float, float]
 ) -> tuple[float, float, float, float]:
     """Reorder the first four wire outputs into seed rotor numbering."""
-    seed = [0.0, 0.0, 0.0, 0.0]
-    for channel, rotor in enumerate(WIRE_TO_SEED[frame]):
-        seed[rotor - 1] = outputs[channel]
-    return (seed[0], seed[1], seed[2], seed[3])
+    c0, c1, c2, c3 = _SEED_CHANNEL[frame]
+    return (outputs[c0], outputs[c1], outputs[c2], outputs[c3])
 
 
 def quat_to_ned_euler(q_enu_flu: Quat) -> Vec3:

@@ -312,15 +312,22 @@ def hil_actuator_controls_values(frame: Frame, out: ActuatorOutputs) -> Values:
 def hil_actuator_outputs(frame: Frame, v: Values) -> ActuatorOutputs:
     """ActuatorOutputs (seed numbering) from HIL_ACTUATOR_CONTROLS wire values; NaN or out-of-range
     motors → 0 (below) or 1 (above)."""
-    motors = [c if math.isfinite(c) and 0.0 <= c <= 1.0 else (1.0 if c > 1.0 else 0.0) for c in v[2:6]]
     armed = bool(int(v[18]) & _ARMED)
-    rotor = wire_to_seed(frame, (motors[0], motors[1], motors[2], motors[3]))
-    return ActuatorOutputs(
-        timestamp_us=int(v[0]),
-        rotor_norm=rotor if armed else (0.0, 0.0, 0.0, 0.0),
-        armed=armed,
-        lockstep=bool(int(v[1]) & _LOCKSTEP),
-    )
+    if armed:
+        a, b, c, d = v[2], v[3], v[4], v[5]
+        # written out, not a generator (this runs at the loop rate); NaN fails both comparisons → 0
+        rotor = wire_to_seed(
+            frame,
+            (
+                a if 0.0 <= a <= 1.0 else (1.0 if a > 1.0 else 0.0),
+                b if 0.0 <= b <= 1.0 else (1.0 if b > 1.0 else 0.0),
+                c if 0.0 <= c <= 1.0 else (1.0 if c > 1.0 else 0.0),
+                d if 0.0 <= d <= 1.0 else (1.0 if d > 1.0 else 0.0),
+            ),
+        )
+    else:
+        rotor = (0.0, 0.0, 0.0, 0.0)
+    return ActuatorOutputs(int(v[0]), rotor, armed, bool(int(v[1]) & _LOCKSTEP))
 
 
 def encode_hil_actuator_controls(codec: MavlinkCodec, frame: Frame, out: ActuatorOutputs) -> MAVLinkMessage:  # noqa: ARG001
