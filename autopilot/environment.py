@@ -36,10 +36,13 @@ def isa_temperature_k(alt_amsl_m: float) -> float:
 
 
 def isa_pressure_hpa(alt_amsl_m: float) -> float:
-    """ISA troposphere static pressure [hPa] at altitude ``alt_amsl_m`` [m, AMSL]."""
-    return float(
-        SEA_LEVEL_PRESSURE_HPA * (isa_temperature_k(alt_amsl_m) / SEA_LEVEL_TEMPERATURE_K) ** _ISA_EXPONENT
-    )
+    """ISA troposphere static pressure [hPa] at altitude ``alt_amsl_m`` [m, AMSL].
+
+    Self-contained (the temperature of :func:`isa_temperature_k` written in): the SITL sensor kernel
+    compiles this very function with numba, which cannot call an uncompiled one.
+    """
+    temperature_k = SEA_LEVEL_TEMPERATURE_K - TEMPERATURE_LAPSE_K_M * alt_amsl_m
+    return float(SEA_LEVEL_PRESSURE_HPA * (temperature_k / SEA_LEVEL_TEMPERATURE_K) ** _ISA_EXPONENT)
 
 
 def isa_altitude_m(pressure_hpa: float) -> float:

@@ -3,10 +3,12 @@
 The plant binds ``127.0.0.1:4560+N`` and serves whoever sends it a HEARTBEAT or HIL_ACTUATOR_CONTROLS.
 Each step of ``step_us`` simulated µs:
 
-1. send one datagram holding HIL_GPS when one is due, HIL_STATE_QUATERNION (ground truth) and
-   HIL_SENSOR (id 0, simulated ``time_usec``), in that order: one send and one wake-up per step instead
-   of two or three (PX4's simulator link parses every MAVLink frame of what it reads, and so does the
-   autopilot), and the controller has the truth of time t when the sensor of time t starts its tick;
+1. send ``[HIL_GPS +] HIL_SENSOR`` (id 0, simulated ``time_usec``; HIL_GPS when a fix is due) as one
+   datagram, then HIL_STATE_QUATERNION (ground truth) as a second: the controller waits for the
+   sensors, and the truth (geodetic conversion, packing) is made while it computes. The sensors are
+   sampled from the plant kernel's array of the new state (:meth:`Plant.advance_array`,
+   :meth:`SensorSuite.sample_array`) before the state object itself is made: the lockstep critical
+   path is the actuator decode, the integration, the sensor models and one send;
 2. in lockstep (the controller's actuator messages carry the lockstep flag), wait for the controller's
    HIL_ACTUATOR_CONTROLS answering this step (``time_usec`` ≥ the step's time), at most
    ``actuator_timeout_s`` of wall time;
@@ -41,14 +43,15 @@ from autopilot.clock import WallClock
 from autopilot.mavlink.codec import MavlinkCodec, MAVLinkMessage
 from autopilot.mavlink.hil import (
     HIL_ACTUATOR_CONTROLS,
+    HIL_SENSOR,
     Values,
     hil_actuator_outputs,
+    hil_sensor_values_flu,
     pack_hil_gps,
-    pack_hil_sensor,
     pack_hil_state_quaternion,
 )
 from autopilot.messages import ActuatorOutputs, GroundTruth
-from sitl.dynamics import Plant, PlantState
+from sitl.dynamics import FloatArray, Plant, PlantState, plant_array
 from sitl.sensors import Home, SensorNoise, SensorSuite
 
 log = logging.getLogger("sitl.plant")
@@ -235,23 +238,38 @@ class PlantServer:
             accel_flu_m_s2=state.specific_force_flu_m_s2,
         )
 
-    def _publish(self, state: PlantState) -> None:
-        """Two datagrams: [HIL_GPS] + HIL_SENSOR of ``state``, then its HIL_STATE_QUATERNION.
+    def _send_sensors(self, y: FloatArray, time_us: int) -> None:
+        """``[HIL_GPS +] HIL_SENSOR`` of the state in the plant kernel's array ``y`` at ``time_us``.
 
-        The sensors go first: they are what the controller waits for in lockstep, and the ground
-        truth (geodetic conversion and packing) is made while the controller computes.
+        Made from the array, before the state object exists: this is what the controller waits for
+        in lockstep. The ground truth (geodetic conversion and packing) follows in a second datagram
+        (:meth:`_send_truth`) while the controller computes.
         """
         target, transport = self._link.peer, self._link.transport
         if target is None or transport is None:
             return
-        codec = self.codec
-        readings = self.sensors.sample(state)
-        sensor = pack_hil_sensor(codec, readings.imu, readings.mag, readings.baro)
-        if readings.gps is not None:
-            transport.sendto(pack_hil_gps(codec, readings.gps) + sensor, target)
+        sensors, codec = self.sensors, self.codec
+        gps = sensors.gps_fix(self.plant.state_of(y, time_us)) if sensors.gps_schedule(time_us) else None
+        values = sensors.sample_array(y, time_us)
+        sensor = codec.pack(HIL_SENSOR, hil_sensor_values_flu(time_us, values))
+        if gps is not None:
+            transport.sendto(pack_hil_gps(codec, gps) + sensor, target)
         else:
             transport.sendto(sensor, target)
-        transport.sendto(pack_hil_state_quaternion(codec, self._truth(state)), target)
+
+    def _send_truth(self, state: PlantState) -> None:
+        """HIL_STATE_QUATERNION of ``state``."""
+        target, transport = self._link.peer, self._link.transport
+        if target is not None and transport is not None:
+            transport.sendto(pack_hil_state_quaternion(self.codec, self._truth(state)), target)
+
+    def _expect_answer(self, time_us: int) -> asyncio.Future[None]:
+        """A future the controller's actuator message for the step at ``time_us`` completes (made
+        before that step's sensors go out, so an answer cannot come first)."""
+        answered: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        self._link.answered = answered
+        self._link.waiting_for_us = time_us
+        return answered
 
     def _busy_poll(self, answered: asyncio.Future[None], budget_us: int) -> None:
         """Read the socket directly until ``answered`` is done or ``budget_us`` passes (see config)."""
@@ -325,12 +343,16 @@ class PlantServer:
         pace_origin_wall_us = wall.now_us()
         pace_origin_sim_us = self.state.time_us
         loop = asyncio.get_running_loop()
-        while not self._stopping and (end_us is None or self.state.time_us < end_us):
+
+        def running(t_us: int) -> bool:
+            return not self._stopping and (end_us is None or t_us < end_us)
+
+        answered = self._expect_answer(self.state.time_us)
+        if running(self.state.time_us):
+            self._send_sensors(plant_array(self.state), self.state.time_us)
+        while running(self.state.time_us):
             state = self.state
-            answered: asyncio.Future[None] = loop.create_future()
-            link.answered = answered
-            link.waiting_for_us = state.time_us
-            self._publish(state)
+            self._send_truth(state)  # its sensors went out first, at the end of the previous step
             if cfg.truth_log is not None:
                 self._log_truth(state)  # after the publish: off the lockstep path
             yielded = False
@@ -363,7 +385,7 @@ class PlantServer:
             elif not controller_present and link.last_actuator is not None:
                 controller_present = True  # it answered again: back to lockstep
                 pace_origin_wall_us, pace_origin_sim_us = wall.now_us(), state.time_us
-            self.state = self.plant.advance(state, self._rotor_command(), step_s)
+            y, t_us = self.plant.advance_array(state, self._rotor_command(), step_s)
             self.counters.steps += 1
             # pacing: real time while no lockstep controller is present, F × real time when asked
             factor = (
@@ -372,9 +394,13 @@ class PlantServer:
                 else (0.0 if controller_present and lockstep else 1.0)
             )
             if factor > 0.0:
-                due = pace_origin_wall_us + round((self.state.time_us - pace_origin_sim_us) / factor)
+                due = pace_origin_wall_us + round((t_us - pace_origin_sim_us) / factor)
                 await wall.sleep_until(due)
-            elif not yielded:
+            answered = self._expect_answer(t_us)
+            if running(t_us):
+                self._send_sensors(y, t_us)  # the critical path of a lockstep step ends here
+            self.state = self.plant.state_of(y, t_us)
+            if factor == 0.0 and not yielded:
                 await asyncio.sleep(0)  # let the receive callbacks run between steps
         rows = self._truth_rows
         if cfg.truth_log is not None and (not rows or rows[-1][0] != self.state.time_us):

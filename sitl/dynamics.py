@@ -76,9 +76,9 @@ class PlantState:
     energy_used_wh: float
     specific_force_flu_m_s2: Vec3
     on_ground: bool
-    # The kernel's own copy of flat() (set by the Plant that made the state; None otherwise, e.g.
-    # after dataclasses.replace): the next advance reads it instead of rebuilding an array.
-    _flat_array: FloatArray | None = field(default=None, init=False, compare=False, repr=False)
+    # The kernel's array of this state (plant_array; set by the Plant that made the state, None
+    # otherwise, e.g. after dataclasses.replace): the next advance reads it instead of rebuilding it.
+    _array: FloatArray | None = field(default=None, init=False, compare=False, repr=False)
 
     def flat(self) -> tuple[float, ...]:
         """The 18 integrated states as one tuple."""
@@ -95,6 +95,15 @@ class PlantState:
     def euler_rad(self) -> Vec3:
         """``(φ, θ, ψ)`` [rad]."""
         return quat_to_euler(self.q_enu_flu)
+
+
+def plant_array(state: PlantState) -> FloatArray:
+    """The plant kernel's array of ``state`` (22 values: the 18 of :meth:`PlantState.flat`, the specific
+    force [m/s², FLU], then 1.0 if resting on the ground else 0.0). Read-only: it may be the state's own."""
+    y = state._array
+    if y is None:
+        y = np.array((*state.flat(), *state.specific_force_flu_m_s2, 1.0 if state.on_ground else 0.0))
+    return y
 
 
 # --- the compiled kernel ------------------------------------------------------------------------------
@@ -391,7 +400,7 @@ class Plant:
         w = rotor_speed_rad_s
         # no sub-steps: the ground projection and the specific force of the state as given
         out = _step(y, w[0], w[1], w[2], w[3], math.inf, 0, 0.0, self.ground_z_m, self._P, self._F)
-        return self._to_state(out, time_us)
+        return self.state_of(out, time_us)
 
     def derivative(self, state: PlantState, rotor_speed_cmd_rad_s: Vec4) -> tuple[float, ...]:
         """ẏ of the 18 flat states at ``state`` (for tests and analysis)."""
@@ -416,6 +425,15 @@ class Plant:
         Returns:
             The state at ``time_us + duration``.
         """
+        return self.state_of(*self.advance_array(state, rotor_speed_cmd_rad_s, duration_s))
+
+    def advance_array(
+        self, state: PlantState, rotor_speed_cmd_rad_s: Sequence[float], duration_s: float
+    ) -> tuple[FloatArray, int]:
+        """:meth:`advance` as the kernel's array of the new state (:func:`plant_array`) and its time
+        [µs]; :meth:`state_of` makes the state of them. The lockstep bridge samples the sensors from the
+        array and makes the state after it has sent them. Arguments as for :meth:`advance`.
+        """
         plan = self._plans.get(duration_s)
         if plan is None:
             plan = self._plan(duration_s)
@@ -423,11 +441,8 @@ class Plant:
         if len(rotor_speed_cmd_rad_s) != 4:
             raise ValueError("expected four rotor-speed commands")
         c0, c1, c2, c3 = rotor_speed_cmd_rad_s
-        y = state._flat_array
-        if y is None:
-            y = np.array(state.flat())
-        out = _step(y, c0, c1, c2, c3, self._w_max, n, h, self.ground_z_m, self._P, self._F)
-        return self._to_state(out, state.time_us + dt_us)
+        out = _step(plant_array(state), c0, c1, c2, c3, self._w_max, n, h, self.ground_z_m, self._P, self._F)
+        return out, state.time_us + dt_us
 
     def _plan(self, duration_s: float) -> tuple[int, float, int]:
         """Sub-step count, sub-step [s] and duration [µs] of an advance by ``duration_s`` (cached: the
@@ -440,8 +455,8 @@ class Plant:
             self._plans[duration_s] = plan
         return plan
 
-    def _to_state(self, out: FloatArray, time_us: int) -> PlantState:
-        """The state of the kernel's output values (see ``_step``)."""
+    def state_of(self, out: FloatArray, time_us: int) -> PlantState:
+        """The state held in a kernel array ``out`` (:func:`plant_array`; it becomes the state's own)."""
         y = out.tolist()
         state = PlantState(
             time_us,
@@ -454,7 +469,7 @@ class Plant:
             (y[18], y[19], y[20]),
             y[21] != 0.0,
         )
-        object.__setattr__(state, "_flat_array", out[:_N])  # frozen: set once, by its maker
+        object.__setattr__(state, "_array", out)  # frozen: set once, by its maker
         return state
 
 

@@ -37,12 +37,15 @@ from dataclasses import dataclass, fields, replace
 from typing import Any, ClassVar
 
 import numpy as np
+from numpy.typing import NDArray
 
 from autopilot.environment import earth_field_enu_gauss, isa_pressure_hpa, isa_temperature_k
 from autopilot.geodesy import LocalFrame
 from autopilot.messages import BaroSample, GpsSample, ImuSample, MagSample
 from autopilot.rotation import Vec3, mat_t_vec, quat_to_matrix
 from sitl.dynamics import PlantState
+
+FloatArray = NDArray[np.float64]
 
 GPS_RATE_MIN_HZ = 5.0
 GPS_RATE_MAX_HZ = 10.0
@@ -51,6 +54,7 @@ GPS_FIX_TYPE_3D = 3
 _KELVIN_AT_0_C = 273.15
 _US_PER_S = 1_000_000
 _ZERO3: Vec3 = (0.0, 0.0, 0.0)
+_SCALES_CACHE_SIZE = 16  # IMU sample intervals whose noise scales are remembered
 
 
 @dataclass(frozen=True, slots=True)
@@ -212,24 +216,111 @@ class _Normals:
     numpy's ``Generator.standard_normal(n)`` fills its output with the same sequence that n single
     draws give, so taking k numbers at a time from a block of ``block`` leaves every stream exactly as
     before (same seed, same numbers) while one numpy call serves many samples (a call costs ~1.5 µs,
-    several per 250 Hz step otherwise).
+    several per 250 Hz step otherwise). The compiled sensor kernels read the block in place
+    (:meth:`reserve`).
     """
 
-    __slots__ = ("_block", "_buf", "_i", "_rng")
+    __slots__ = ("_block", "_i", "_rng", "buf")
 
     def __init__(self, rng: np.random.Generator, block: int) -> None:
         self._rng, self._block = rng, block
-        self._buf: list[float] = []
+        self.buf: FloatArray = np.empty(0)
         self._i = 0
+
+    def reserve(self, k: int) -> int:
+        """Claim the next ``k`` numbers of the stream: they are ``buf[i : i + k]`` for the returned
+        ``i`` (read ``buf`` after the call: a refill replaces it)."""
+        i = self._i
+        if i + k > len(self.buf):
+            self.buf = np.concatenate((self.buf[i:], self._rng.standard_normal(max(self._block, k))))
+            i = 0
+        self._i = i + k
+        return i
 
     def take(self, k: int) -> list[float]:
         """The next ``k`` standard normal numbers of the stream."""
-        i = self._i
-        if i + k > len(self._buf):
-            self._buf = self._buf[i:] + self._rng.standard_normal(max(self._block, k)).tolist()
-            i = 0
-        self._i = i + k
-        return self._buf[i : i + k]
+        i = self.reserve(k)
+        out: list[float] = self.buf[i : i + k].tolist()
+        return out
+
+
+# --- the compiled sensor kernel -----------------------------------------------------------------------
+#
+# One source for the IMU, magnetometer and barometer models: scalar code compiled by numba when it is
+# installed (as the plant's dynamics kernel, :mod:`sitl.dynamics`), plain Python otherwise. The typed
+# methods of SensorSuite call the three kernels one by one; the lockstep bridge calls _sense, which runs
+# them on the plant kernel's output array in one call (SensorSuite.sample_array). The rotation and the
+# atmosphere are the shared functions of autopilot.rotation and autopilot.environment, compiled here.
+#
+# Output layout (11 values): accelerometer 0-2 [m/s², FLU], gyro 3-5 [rad/s, FLU], magnetometer 6-8
+# [gauss, FLU], pressure 9 [hPa], temperature 10 [°C].
+# Magnetometer constants M: 0-2 the home field [gauss, ENU], 3 its noise σ. Barometer constants B:
+# 0 home altitude [m AMSL], 1 pressure σ [hPa], 2 temperature σ [°C].
+SENSE_LEN = 11
+
+_q2m, _mtv, _isa_p, _isa_t = quat_to_matrix, mat_t_vec, isa_pressure_hpa, isa_temperature_k
+
+
+def _imu_kernel(f0: float, f1: float, f2: float, w0: float, w1: float, w2: float, bias: FloatArray,
+                z: FloatArray, i: int, walk: bool, ka: float, kg: float, sa: float, sg: float,
+                out: FloatArray, o: int) -> None:  # fmt: skip
+    """IMU sample into ``out[o:o+6]``: truth ``f``, ``w`` plus the biases (``bias``: accel 0-2, gyro
+    3-5, random-walked in place first when ``walk``) plus white noise, from the 12 normals at
+    ``z[i]`` (bias steps 0-5, white noise 6-11)."""
+    if walk:
+        bias[0] = bias[0] + ka * z[i]
+        bias[1] = bias[1] + ka * z[i + 1]
+        bias[2] = bias[2] + ka * z[i + 2]
+        bias[3] = bias[3] + kg * z[i + 3]
+        bias[4] = bias[4] + kg * z[i + 4]
+        bias[5] = bias[5] + kg * z[i + 5]
+    out[o] = f0 + bias[0] + sa * z[i + 6]
+    out[o + 1] = f1 + bias[1] + sa * z[i + 7]
+    out[o + 2] = f2 + bias[2] + sa * z[i + 8]
+    out[o + 3] = w0 + bias[3] + sg * z[i + 9]
+    out[o + 4] = w1 + bias[4] + sg * z[i + 10]
+    out[o + 5] = w2 + bias[5] + sg * z[i + 11]
+
+
+def _mag_kernel(qw: float, qx: float, qy: float, qz: float, M: FloatArray, z: FloatArray, i: int,
+                out: FloatArray, o: int) -> None:  # fmt: skip
+    """Magnetometer sample into ``out[o:o+3]``: ``Rᵀ B_enu`` plus white noise from the 3 normals at
+    ``z[i]``."""
+    b = _mtv(_q2m((qw, qx, qy, qz)), (M[0], M[1], M[2]))
+    s = M[3]
+    out[o] = b[0] + s * z[i]
+    out[o + 1] = b[1] + s * z[i + 1]
+    out[o + 2] = b[2] + s * z[i + 2]
+
+
+def _baro_kernel(up_m: float, B: FloatArray, z: FloatArray, i: int, out: FloatArray, o: int) -> None:
+    """Barometer sample into ``out[o:o+2]`` (pressure, temperature) at ``up_m`` above home plus white
+    noise from the 2 normals at ``z[i]``."""
+    alt_amsl_m = B[0] + up_m
+    out[o] = _isa_p(alt_amsl_m) + B[1] * z[i]
+    out[o + 1] = _isa_t(alt_amsl_m) - _KELVIN_AT_0_C + B[2] * z[i + 1]
+
+
+def _sense(y: FloatArray, bias: FloatArray, zi: FloatArray, ii: int, zm: FloatArray, im: int,
+           zb: FloatArray, ib: int, walk: bool, ka: float, kg: float, sa: float, sg: float,
+           M: FloatArray, B: FloatArray, out: FloatArray) -> None:  # fmt: skip
+    """The three kernels on the plant kernel's state array ``y`` (:func:`sitl.dynamics.plant_array`)."""
+    _imu_kernel(y[18], y[19], y[20], y[10], y[11], y[12], bias, zi, ii, walk, ka, kg, sa, sg, out, 0)
+    _mag_kernel(y[6], y[7], y[8], y[9], M, zm, im, out, 6)
+    _baro_kernel(y[2], B, zb, ib, out, 9)
+
+
+try:  # compiled once per machine (cached next to this file)
+    import numba
+
+    _jit = numba.njit(cache=True, fastmath=False, nogil=True)
+    _q2m, _mtv, _isa_p, _isa_t = _jit(_q2m), _jit(_mtv), _jit(_isa_p), _jit(_isa_t)
+    _imu_kernel = _jit(_imu_kernel)
+    _mag_kernel = _jit(_mag_kernel)
+    _baro_kernel = _jit(_baro_kernel)
+    _sense = _jit(_sense)
+except ImportError:  # pragma: no cover - numba is a declared dependency; this keeps the module importable
+    pass
 
 
 class SensorSuite:
@@ -245,17 +336,20 @@ class SensorSuite:
     """
 
     __slots__ = (
-        "_accel_bias_flu_m_s2",
+        "_B",
+        "_M",
         "_baro_rng",
+        "_bias",
         "_field_enu_gauss",
         "_gps_count",
         "_gps_epoch_us",
         "_gps_last_us",
         "_gps_rng",
-        "_gyro_bias_flu_rad_s",
         "_imu_last_us",
         "_imu_rng",
+        "_imu_scales",
         "_mag_rng",
+        "_out",
         "home",
         "local_frame",
         "noise",
@@ -276,9 +370,13 @@ class SensorSuite:
         self._gps_rng = _Normals(np.random.default_rng(gps_ss), 6 * 16)
         z = np.random.default_rng(bias_ss).standard_normal(6).tolist()
         sa, sg = noise.accel_bias_initial_sigma, noise.gyro_bias_initial_sigma
-        self._accel_bias_flu_m_s2: Vec3 = (sa * z[0], sa * z[1], sa * z[2])
-        self._gyro_bias_flu_rad_s: Vec3 = (sg * z[3], sg * z[4], sg * z[5])
+        # accelerometer [m/s², FLU] 0-2, gyroscope [rad/s, FLU] 3-5; the IMU kernel walks it in place
+        self._bias = np.array([sa * z[0], sa * z[1], sa * z[2], sg * z[3], sg * z[4], sg * z[5]])
         self._field_enu_gauss = earth_field_enu_gauss(home.lat_deg, home.lon_deg, home.alt_amsl_m)
+        self._M = np.array([*self._field_enu_gauss, noise.mag_noise_sigma_gauss])
+        self._B = np.array([home.alt_amsl_m, noise.baro_noise_sigma_hpa, noise.baro_temperature_noise_c])
+        self._imu_scales: dict[int, tuple[bool, float, float, float, float]] = {}
+        self._out = np.empty(SENSE_LEN)  # scratch output of the kernels
         self.local_frame = LocalFrame(home.lat_deg, home.lon_deg, home.alt_amsl_m)
         self._imu_last_us: int | None = None
         self._gps_epoch_us = 0  # time of the first fix of the current schedule [µs]
@@ -290,12 +388,14 @@ class SensorSuite:
     @property
     def accel_bias_flu_m_s2(self) -> Vec3:
         """Current accelerometer bias [m/s², FLU] (the one in the latest IMU sample)."""
-        return self._accel_bias_flu_m_s2
+        b = self._bias.tolist()
+        return (b[0], b[1], b[2])
 
     @property
     def gyro_bias_flu_rad_s(self) -> Vec3:
         """Current gyroscope bias [rad/s, FLU] (the one in the latest IMU sample)."""
-        return self._gyro_bias_flu_rad_s
+        b = self._bias.tolist()
+        return (b[3], b[4], b[5])
 
     @property
     def field_enu_gauss(self) -> Vec3:
@@ -303,6 +403,28 @@ class SensorSuite:
         return self._field_enu_gauss
 
     # --- sensors --------------------------------------------------------------------------------
+
+    def _imu_step(self, t_us: int) -> tuple[bool, float, float, float, float]:
+        """The IMU's timing for a sample at ``t_us`` [µs]: whether the bias walks, the bias steps'
+        σ (accel, gyro) and the white noise σ (accel, gyro); remembers ``t_us`` as the last sample."""
+        last = self._imu_last_us
+        self._imu_last_us = t_us
+        dt_us = t_us - last if last is not None and t_us > last else 0
+        scales = self._imu_scales.get(dt_us)
+        if scales is not None:
+            return scales
+        n = self.noise
+        if dt_us > 0:
+            sqrt_dt = math.sqrt(dt_us / _US_PER_S)
+            walk, ka, kg = True, n.accel_bias_random_walk * sqrt_dt, n.gyro_bias_random_walk * sqrt_dt
+            inv_sqrt_dt = 1.0 / sqrt_dt
+        else:  # first sample, or time stood still / went backwards: nominal dt, bias unchanged
+            walk, ka, kg = False, 0.0, 0.0
+            inv_sqrt_dt = math.sqrt(n.imu_nominal_rate_hz)
+        scales = (walk, ka, kg, n.accel_noise_density * inv_sqrt_dt, n.gyro_noise_density * inv_sqrt_dt)
+        if len(self._imu_scales) < _SCALES_CACHE_SIZE:  # a lockstep plant samples at one period
+            self._imu_scales[dt_us] = scales
+        return scales
 
     def imu(self, state: PlantState) -> ImuSample:
         """Accelerometer and gyroscope sample at ``state.time_us``.
@@ -314,29 +436,13 @@ class SensorSuite:
         Returns:
             Truth plus the (updated) biases plus white noise of σ = density · √(1/dt).
         """
-        n = self.noise
-        t_us = state.time_us
-        last = self._imu_last_us
-        self._imu_last_us = t_us
-        z = self._imu_rng.take(12)
-        if last is not None and t_us > last:
-            dt_s = (t_us - last) / _US_PER_S
-            sqrt_dt = math.sqrt(dt_s)
-            ka, kg = n.accel_bias_random_walk * sqrt_dt, n.gyro_bias_random_walk * sqrt_dt
-            ba, bg = self._accel_bias_flu_m_s2, self._gyro_bias_flu_rad_s
-            self._accel_bias_flu_m_s2 = (ba[0] + ka * z[0], ba[1] + ka * z[1], ba[2] + ka * z[2])
-            self._gyro_bias_flu_rad_s = (bg[0] + kg * z[3], bg[1] + kg * z[4], bg[2] + kg * z[5])
-            inv_sqrt_dt = 1.0 / sqrt_dt
-        else:  # first sample, or time stood still / went backwards: nominal dt, bias unchanged
-            inv_sqrt_dt = math.sqrt(n.imu_nominal_rate_hz)
-        sa, sg = n.accel_noise_density * inv_sqrt_dt, n.gyro_noise_density * inv_sqrt_dt
-        f, w = state.specific_force_flu_m_s2, state.rate_flu_rad_s
-        ba, bg = self._accel_bias_flu_m_s2, self._gyro_bias_flu_rad_s
-        return ImuSample(
-            timestamp_us=t_us,
-            accel_flu_m_s2=(f[0] + ba[0] + sa * z[6], f[1] + ba[1] + sa * z[7], f[2] + ba[2] + sa * z[8]),
-            gyro_flu_rad_s=(w[0] + bg[0] + sg * z[9], w[1] + bg[1] + sg * z[10], w[2] + bg[2] + sg * z[11]),
-        )
+        walk, ka, kg, sa, sg = self._imu_step(state.time_us)
+        i = self._imu_rng.reserve(12)
+        f, w, out = state.specific_force_flu_m_s2, state.rate_flu_rad_s, self._out
+        z = self._imu_rng.buf
+        _imu_kernel(f[0], f[1], f[2], w[0], w[1], w[2], self._bias, z, i, walk, ka, kg, sa, sg, out, 0)
+        v = out.tolist()
+        return ImuSample(state.time_us, (v[0], v[1], v[2]), (v[3], v[4], v[5]))
 
     def mag(self, state: PlantState) -> MagSample:
         """Magnetometer sample: the home field rotated into the body, plus white noise.
@@ -347,13 +453,11 @@ class SensorSuite:
         Returns:
             ``Rᵀ B_enu + n`` [gauss, FLU].
         """
-        b = mat_t_vec(quat_to_matrix(state.q_enu_flu), self._field_enu_gauss)
-        s = self.noise.mag_noise_sigma_gauss
-        z = self._mag_rng.take(3)
-        return MagSample(
-            timestamp_us=state.time_us,
-            field_flu_gauss=(b[0] + s * z[0], b[1] + s * z[1], b[2] + s * z[2]),
-        )
+        i = self._mag_rng.reserve(3)
+        q, out = state.q_enu_flu, self._out
+        _mag_kernel(q[0], q[1], q[2], q[3], self._M, self._mag_rng.buf, i, out, 0)
+        v = out.tolist()
+        return MagSample(state.time_us, (v[0], v[1], v[2]))
 
     def baro(self, state: PlantState) -> BaroSample:
         """Barometer sample: ISA at ``home.alt_amsl_m + z`` plus white noise.
@@ -364,15 +468,34 @@ class SensorSuite:
         Returns:
             Static pressure [hPa] and air temperature [°C].
         """
-        alt_amsl_m = self.home.alt_amsl_m + state.pos_enu_m[2]
-        z = self._baro_rng.take(2)
-        return BaroSample(
-            timestamp_us=state.time_us,
-            pressure_hpa=isa_pressure_hpa(alt_amsl_m) + self.noise.baro_noise_sigma_hpa * z[0],
-            temperature_c=isa_temperature_k(alt_amsl_m)
-            - _KELVIN_AT_0_C
-            + self.noise.baro_temperature_noise_c * z[1],
-        )
+        i = self._baro_rng.reserve(2)
+        out = self._out
+        _baro_kernel(state.pos_enu_m[2], self._B, self._baro_rng.buf, i, out, 0)
+        v = out.tolist()
+        return BaroSample(state.time_us, v[0], v[1])
+
+    def sample_array(self, y: FloatArray, time_us: int) -> list[float]:
+        """IMU, magnetometer and barometer at once, as plain values: the lockstep bridge's fast path.
+
+        The same models, draws and state changes as :meth:`imu`, :meth:`mag` and :meth:`baro` called
+        in turn on the state that ``y`` holds (GNSS is left to :meth:`gps`).
+
+        Args:
+            y: the plant kernel's array of a state (:func:`sitl.dynamics.plant_array`).
+            time_us: the state's time [µs].
+
+        Returns:
+            Accelerometer [m/s², FLU] ×3, gyroscope [rad/s, FLU] ×3, magnetometer [gauss, FLU] ×3,
+            pressure [hPa], temperature [°C].
+        """
+        walk, ka, kg, sa, sg = self._imu_step(time_us)
+        imu, mag, baro = self._imu_rng, self._mag_rng, self._baro_rng
+        ii, im, ib = imu.reserve(12), mag.reserve(3), baro.reserve(2)
+        out = self._out
+        _sense(y, self._bias, imu.buf, ii, mag.buf, im, baro.buf, ib, walk, ka, kg, sa, sg, self._M, self._B,
+               out)  # fmt: skip
+        values: list[float] = out.tolist()
+        return values
 
     def gps_due(self, time_us: int) -> bool:
         """Whether :meth:`gps` would return a fix at ``time_us`` [µs] (does not change the schedule)."""
@@ -384,7 +507,7 @@ class SensorSuite:
         The first call yields a fix and starts a schedule at that time; fix ``k`` is due at
         ``epoch + k / gps_rate_hz``. A call after a gap yields one fix (no burst) and resumes on the
         same grid. Time earlier than the previous call (a restart) yields a fix and restarts the
-        schedule there.
+        schedule there. The same as :meth:`gps_schedule` and, when it says so, :meth:`gps_fix`.
 
         Args:
             state: true plant state; uses ``pos_enu_m`` [m, ENU from home] and ``vel_enu_m_s``.
@@ -392,7 +515,12 @@ class SensorSuite:
         Returns:
             A 3D fix with WGS-84 latitude/longitude [deg], AMSL altitude [m] and ENU velocity [m/s].
         """
-        t_us = state.time_us
+        return self.gps_fix(state) if self.gps_schedule(state.time_us) else None
+
+    def gps_schedule(self, time_us: int) -> bool:
+        """Move the GNSS schedule to ``time_us`` [µs] (what :meth:`gps` does first); True when a fix is
+        due there, which the caller then takes with :meth:`gps_fix` of the state of that time."""
+        t_us = time_us
         if self._gps_restarts(t_us):
             self._gps_epoch_us, self._gps_count = t_us, 1
         elif t_us >= self._gps_due_us(self._gps_count):
@@ -408,8 +536,12 @@ class SensorSuite:
             self._gps_count = k
         else:
             self._gps_last_us = t_us
-            return None
+            return False
         self._gps_last_us = t_us
+        return True
+
+    def gps_fix(self, state: PlantState) -> GpsSample:
+        """The fix :meth:`gps_schedule` said was due, at ``state``."""
         return self._fix(state)
 
     def sample(self, state: PlantState) -> SensorReadings:

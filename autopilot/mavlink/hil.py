@@ -41,6 +41,7 @@ BARO_BITS = (
     (1 << 9) | (1 << 11) | (1 << 12)
 )  # abs_pressure, pressure_alt, temperature (PX4 SensorSource::BARO)
 ALL_SENSOR_BITS = 0x1FFF
+_ALL_GROUPS = ACCEL_BITS | GYRO_BITS | MAG_BITS | BARO_BITS
 RESET_BIT = 1 << 31
 _MG_PER_M_S2 = 1000.0 / STANDARD_GRAVITY_M_S2
 _ARMED = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
@@ -102,6 +103,31 @@ def hil_sensor_values(imu: ImuSample, mag: MagSample | None, baro: BaroSample | 
         pressure_alt,
         temperature,
         bits,
+        0,
+    )
+
+
+def hil_sensor_values_flu(t_us: int, v: list[float]) -> Values:
+    """HIL_SENSOR (id 0) wire values with every group from plain FLU values, the plant's 250 Hz path:
+    ``v`` = accelerometer [m/s²] ×3, gyroscope [rad/s] ×3, magnetometer [gauss] ×3, pressure [hPa],
+    temperature [°C]. The same values as :func:`hil_sensor_values` of the equal samples (tested)."""
+    pressure = v[9]
+    return (
+        t_us,
+        v[0],
+        -v[1],
+        -v[2],
+        v[3],
+        -v[4],
+        -v[5],
+        v[6],
+        -v[7],
+        -v[8],
+        pressure,
+        0.0,
+        isa_altitude_m(pressure) if pressure > 0.0 else 0.0,
+        v[10],
+        _ALL_GROUPS,
         0,
     )
 

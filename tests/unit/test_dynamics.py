@@ -801,3 +801,19 @@ def test_torque_free_tumble_conserves_angular_momentum_and_energy() -> None:
         assert e == pytest.approx(e0, rel=1e-9)
         min_p = min(min_p, abs(state.rate_flu_rad_s[1]))
     assert min_p < 3.0  # the spin axis flipped away from y at least once: a real tumble
+
+
+def test_array_path_is_advance_and_a_replaced_state_is_not_its_old_array() -> None:
+    """``advance_array`` + ``state_of`` is ``advance``; the kernel array a state keeps is its own, so a
+    ``dataclasses.replace`` of it integrates from the replaced values."""
+    from sitl.dynamics import plant_array  # noqa: PLC0415
+
+    plant = Plant(load_builtin_vehicle(Frame.X))
+    w = plant.vehicle.rotor_speed_max_rad_s * 0.7
+    state = plant.advance(plant.initial_state((0.0, 0.0, 5.0)), (w, w, w, w), 0.004)
+    y, t_us = plant.advance_array(state, (w, w * 1.01, w, w), 0.004)
+    assert plant.state_of(y, t_us) == plant.advance(state, (w, w * 1.01, w, w), 0.004)
+    moved = dataclasses.replace(state, pos_enu_m=(1.0, 2.0, 3.0))
+    assert plant_array(moved)[:3].tolist() == [1.0, 2.0, 3.0]
+    after = plant.advance(moved, (w, w, w, w), 0.004)
+    assert after.pos_enu_m[:2] == pytest.approx((1.0, 2.0), abs=1e-3)

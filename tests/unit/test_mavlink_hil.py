@@ -131,3 +131,23 @@ def test_outgoing_rotor_values_are_clamped_to_0_1_and_nan_is_0(frame: Frame) -> 
     msg = wire(encode_hil_actuator_controls(codec, frame, out))
     back = decode_hil_actuator_controls(frame, msg)
     assert back.rotor_norm == (0.0, 1.0, 0.0, 0.5)  # seed order again, each value made safe
+
+
+def test_plant_fast_sensor_values_equal_the_typed_ones() -> None:
+    """The plant's array path (``hil_sensor_values_flu``) packs the same HIL_SENSOR as the typed one."""
+    import random  # noqa: PLC0415
+
+    from autopilot.mavlink.hil import HIL_SENSOR, hil_sensor_values, hil_sensor_values_flu  # noqa: PLC0415
+
+    rng = random.Random(12)
+    for k in range(200):
+        v = [rng.uniform(-20.0, 20.0) for _ in range(9)]
+        v += [rng.uniform(800.0, 1050.0), rng.uniform(-20.0, 40.0)]
+        t = 4000 * (k + 1)
+        imu, mag = ImuSample(t, (v[0], v[1], v[2]), (v[3], v[4], v[5])), MagSample(t, (v[6], v[7], v[8]))
+        baro = BaroSample(t, v[9], v[10])
+        assert hil_sensor_values_flu(t, v) == hil_sensor_values(imu, mag, baro)
+        one, other = MavlinkCodec(1, 200), MavlinkCodec(1, 200)  # the same sequence number
+        assert one.pack(HIL_SENSOR, hil_sensor_values_flu(t, v)) == other.pack(
+            HIL_SENSOR, hil_sensor_values(imu, mag, baro)
+        )

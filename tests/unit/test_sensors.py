@@ -432,3 +432,41 @@ def test_block_draws_give_the_same_stream_as_single_draws() -> None:
     buffered = _Normals(np.random.default_rng(11), 50)
     for k in (12, 3, 2, 6, 12, 49, 51, 1):
         assert buffered.take(k) == single.standard_normal(k).tolist()
+
+
+# --- the lockstep bridge's array path -----------------------------------------------------------------
+
+
+def test_array_path_equals_the_typed_samples_draw_for_draw(plant: Plant) -> None:
+    """``sample_array`` on the plant kernel's array gives the same numbers, biases and stream positions
+    as ``imu``, ``mag``, ``baro`` in turn; ``gps_schedule`` + ``gps_fix`` are ``gps``: the bridge's fast
+    path flies the same sensors as the typed API."""
+    from sitl.dynamics import plant_array  # noqa: PLC0415 - the plant side of the same path
+
+    noise = SensorNoise(accel_bias_initial_sigma=0.05, gyro_bias_initial_sigma=0.01)
+    typed, fast = SensorSuite(DEFAULT_HOME, noise, seed=9), SensorSuite(DEFAULT_HOME, noise, seed=9)
+    rng = np.random.default_rng(4)
+    w = plant.vehicle.rotor_speed_max_rad_s
+    state = plant.initial_state((0.0, 0.0, 2.0), yaw_rad=0.7)
+    fixes = 0
+    for k in range(400):
+        cmd = [w * (0.62 + 0.05 * x) for x in rng.uniform(-1.0, 1.0, 4)]
+        y, t_us = plant.advance_array(state, cmd, STEP_US / 1e6)
+        state = plant.state_of(y, t_us)
+        if k == 200:  # time standing still: nominal dt, the bias does not walk (both paths alike)
+            state = at(state, state.time_us - STEP_US)
+            y, t_us = plant_array(state), state.time_us
+        imu, mag, baro, gps = typed.imu(state), typed.mag(state), typed.baro(state), typed.gps(state)
+        gps_fast = fast.gps_fix(state) if fast.gps_schedule(t_us) else None
+        v = fast.sample_array(y, t_us)
+        assert (tuple(v[0:3]), tuple(v[3:6])) == (imu.accel_flu_m_s2, imu.gyro_flu_rad_s)
+        assert tuple(v[6:9]) == mag.field_flu_gauss
+        assert (v[9], v[10]) == (baro.pressure_hpa, baro.temperature_c)
+        assert gps_fast == gps
+        assert (fast.accel_bias_flu_m_s2, fast.gyro_bias_flu_rad_s) == (
+            typed.accel_bias_flu_m_s2,
+            typed.gyro_bias_flu_rad_s,
+        )
+        fixes += gps is not None
+    assert fixes == 16  # 10 Hz over 1.6 s: the GNSS schedule ran on both
+    assert typed.accel_bias_flu_m_s2 != (0.0, 0.0, 0.0)  # the biases walked
