@@ -197,7 +197,8 @@ class PlantServer:
         self._peer_known.set()
 
     def _on_actuators(self, values: Values, addr: tuple[str, int]) -> None:
-        self._set_peer(addr)
+        if self._link.peer != addr:
+            self._set_peer(addr)
         out = hil_actuator_outputs(self.config.vehicle.frame, values)
         link = self._link
         now = time.monotonic()
@@ -265,7 +266,7 @@ class PlantServer:
 
     def _expect_answer(self, time_us: int) -> asyncio.Future[None]:
         """A future the controller's actuator message for the step at ``time_us`` completes (made
-        before that step's sensors go out, so an answer cannot come first)."""
+        before the event loop or the busy poll can read that answer)."""
         answered: asyncio.Future[None] = asyncio.get_running_loop().create_future()
         self._link.answered = answered
         self._link.waiting_for_us = time_us
@@ -396,9 +397,11 @@ class PlantServer:
             if factor > 0.0:
                 due = pace_origin_wall_us + round((t_us - pace_origin_sim_us) / factor)
                 await wall.sleep_until(due)
-            answered = self._expect_answer(t_us)
             if running(t_us):
                 self._send_sensors(y, t_us)  # the critical path of a lockstep step ends here
+            # after the send, before any await: the answer waits in the socket until the busy poll or
+            # the event loop reads it, and both come later
+            answered = self._expect_answer(t_us)
             self.state = self.plant.state_of(y, t_us)
             if factor == 0.0 and not yielded:
                 await asyncio.sleep(0)  # let the receive callbacks run between steps
