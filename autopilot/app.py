@@ -486,7 +486,7 @@ class FlightController:
         self._thrust_norm = 0.0
         self._send_actuators(norm, armed=idle)
 
-    def _tick(self, k: int, now_us: int) -> bool:  # noqa: ARG002 - k kept for the profilers' hooks
+    def _tick(self, now_us: int) -> bool:
         """One attitude-loop period: the attitude step and the actuator output.
 
         The position loop's work runs after the output (:meth:`_position_work`), so its attitude
@@ -744,7 +744,7 @@ class FlightController:
                 continue
             now_us = self.clock.now_us()
             self.health.record(next_us, now_us)
-            ran = self._tick(k, now_us)
+            ran = self._tick(now_us)
             # after the output, off the critical path: the estimator's filter work, the position loop
             self._catch_up()
             if not ran:

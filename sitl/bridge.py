@@ -239,24 +239,29 @@ class PlantServer:
             accel_flu_m_s2=state.specific_force_flu_m_s2,
         )
 
-    def _send_sensors(self, y: FloatArray, time_us: int) -> None:
+    def _send_sensors(self, y: FloatArray, time_us: int) -> PlantState | None:
         """``[HIL_GPS +] HIL_SENSOR`` of the state in the plant kernel's array ``y`` at ``time_us``.
 
         Made from the array, before the state object exists: this is what the controller waits for
         in lockstep. The ground truth (geodetic conversion and packing) follows in a second datagram
-        (:meth:`_send_truth`) while the controller computes.
+        (:meth:`_send_truth`) while the controller computes. Returns the state object when a GNSS fix
+        needed it (None otherwise), so the caller does not make it twice.
         """
         target, transport = self._link.peer, self._link.transport
         if target is None or transport is None:
-            return
+            return None
         sensors, codec = self.sensors, self.codec
-        gps = sensors.gps_fix(self.plant.state_of(y, time_us)) if sensors.gps_schedule(time_us) else None
+        state = gps = None
+        if sensors.gps_schedule(time_us):
+            state = self.plant.state_of(y, time_us)
+            gps = sensors.gps_fix(state)
         values = sensors.sample_array(y, time_us)
         sensor = codec.pack(HIL_SENSOR, hil_sensor_values_flu(time_us, values))
         if gps is not None:
             transport.sendto(pack_hil_gps(codec, gps) + sensor, target)
         else:
             transport.sendto(sensor, target)
+        return state
 
     def _send_truth(self, state: PlantState) -> None:
         """HIL_STATE_QUATERNION of ``state``."""
@@ -397,12 +402,11 @@ class PlantServer:
             if factor > 0.0:
                 due = pace_origin_wall_us + round((t_us - pace_origin_sim_us) / factor)
                 await wall.sleep_until(due)
-            if running(t_us):
-                self._send_sensors(y, t_us)  # the critical path of a lockstep step ends here
+            made = self._send_sensors(y, t_us) if running(t_us) else None  # the critical path ends here
             # after the send, before any await: the answer waits in the socket until the busy poll or
             # the event loop reads it, and both come later
             answered = self._expect_answer(t_us)
-            self.state = self.plant.state_of(y, t_us)
+            self.state = made if made is not None else self.plant.state_of(y, t_us)
             if factor == 0.0 and not yielded:
                 await asyncio.sleep(0)  # let the receive callbacks run between steps
         rows = self._truth_rows

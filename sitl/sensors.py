@@ -336,18 +336,18 @@ class SensorSuite:
     """
 
     __slots__ = (
-        "_B",
-        "_M",
+        "_baro_params",
         "_baro_rng",
-        "_bias",
         "_field_enu_gauss",
         "_gps_count",
         "_gps_epoch_us",
         "_gps_last_us",
         "_gps_rng",
+        "_imu_bias_flu",
         "_imu_last_us",
         "_imu_rng",
         "_imu_scales",
+        "_mag_params",
         "_mag_rng",
         "_out",
         "home",
@@ -371,10 +371,11 @@ class SensorSuite:
         z = np.random.default_rng(bias_ss).standard_normal(6).tolist()
         sa, sg = noise.accel_bias_initial_sigma, noise.gyro_bias_initial_sigma
         # accelerometer [m/s², FLU] 0-2, gyroscope [rad/s, FLU] 3-5; the IMU kernel walks it in place
-        self._bias = np.array([sa * z[0], sa * z[1], sa * z[2], sg * z[3], sg * z[4], sg * z[5]])
+        self._imu_bias_flu = np.array([sa * z[0], sa * z[1], sa * z[2], sg * z[3], sg * z[4], sg * z[5]])
         self._field_enu_gauss = earth_field_enu_gauss(home.lat_deg, home.lon_deg, home.alt_amsl_m)
-        self._M = np.array([*self._field_enu_gauss, noise.mag_noise_sigma_gauss])
-        self._B = np.array([home.alt_amsl_m, noise.baro_noise_sigma_hpa, noise.baro_temperature_noise_c])
+        self._mag_params = np.array([*self._field_enu_gauss, noise.mag_noise_sigma_gauss])
+        n = noise
+        self._baro_params = np.array([home.alt_amsl_m, n.baro_noise_sigma_hpa, n.baro_temperature_noise_c])
         self._imu_scales: dict[int, tuple[bool, float, float, float, float]] = {}
         self._out = np.empty(SENSE_LEN)  # scratch output of the kernels
         self.local_frame = LocalFrame(home.lat_deg, home.lon_deg, home.alt_amsl_m)
@@ -388,13 +389,13 @@ class SensorSuite:
     @property
     def accel_bias_flu_m_s2(self) -> Vec3:
         """Current accelerometer bias [m/s², FLU] (the one in the latest IMU sample)."""
-        b = self._bias.tolist()
+        b = self._imu_bias_flu.tolist()
         return (b[0], b[1], b[2])
 
     @property
     def gyro_bias_flu_rad_s(self) -> Vec3:
         """Current gyroscope bias [rad/s, FLU] (the one in the latest IMU sample)."""
-        b = self._bias.tolist()
+        b = self._imu_bias_flu.tolist()
         return (b[3], b[4], b[5])
 
     @property
@@ -439,8 +440,8 @@ class SensorSuite:
         walk, ka, kg, sa, sg = self._imu_step(state.time_us)
         i = self._imu_rng.reserve(12)
         f, w, out = state.specific_force_flu_m_s2, state.rate_flu_rad_s, self._out
-        z = self._imu_rng.buf
-        _imu_kernel(f[0], f[1], f[2], w[0], w[1], w[2], self._bias, z, i, walk, ka, kg, sa, sg, out, 0)
+        z, bias = self._imu_rng.buf, self._imu_bias_flu
+        _imu_kernel(f[0], f[1], f[2], w[0], w[1], w[2], bias, z, i, walk, ka, kg, sa, sg, out, 0)
         v = out.tolist()
         return ImuSample(state.time_us, (v[0], v[1], v[2]), (v[3], v[4], v[5]))
 
@@ -455,7 +456,7 @@ class SensorSuite:
         """
         i = self._mag_rng.reserve(3)
         q, out = state.q_enu_flu, self._out
-        _mag_kernel(q[0], q[1], q[2], q[3], self._M, self._mag_rng.buf, i, out, 0)
+        _mag_kernel(q[0], q[1], q[2], q[3], self._mag_params, self._mag_rng.buf, i, out, 0)
         v = out.tolist()
         return MagSample(state.time_us, (v[0], v[1], v[2]))
 
@@ -470,7 +471,7 @@ class SensorSuite:
         """
         i = self._baro_rng.reserve(2)
         out = self._out
-        _baro_kernel(state.pos_enu_m[2], self._B, self._baro_rng.buf, i, out, 0)
+        _baro_kernel(state.pos_enu_m[2], self._baro_params, self._baro_rng.buf, i, out, 0)
         v = out.tolist()
         return BaroSample(state.time_us, v[0], v[1])
 
@@ -492,8 +493,8 @@ class SensorSuite:
         imu, mag, baro = self._imu_rng, self._mag_rng, self._baro_rng
         ii, im, ib = imu.reserve(12), mag.reserve(3), baro.reserve(2)
         out = self._out
-        _sense(y, self._bias, imu.buf, ii, mag.buf, im, baro.buf, ib, walk, ka, kg, sa, sg, self._M, self._B,
-               out)  # fmt: skip
+        bias, mag_k, baro_k = self._imu_bias_flu, self._mag_params, self._baro_params
+        _sense(y, bias, imu.buf, ii, mag.buf, im, baro.buf, ib, walk, ka, kg, sa, sg, mag_k, baro_k, out)
         values: list[float] = out.tolist()
         return values
 

@@ -322,14 +322,15 @@ def decode_hil_state_quaternion(msg: MAVLinkMessage) -> GroundTruth:
 _ZERO12 = (0.0,) * 12
 
 
+def _unit_clamp(x: float) -> float:
+    """A motor output within [0, 1]; NaN fails both comparisons and becomes 0, +Inf becomes 1."""
+    return x if 0.0 <= x <= 1.0 else (1.0 if x > 1.0 else 0.0)
+
+
 def hil_actuator_controls_values(frame: Frame, out: ActuatorOutputs) -> Values:
     """HIL_ACTUATOR_CONTROLS wire values: rotors in wire order, all zero when disarmed (PX4 PWMSim)."""
     a, b, c, d = seed_to_wire(frame, out.rotor_norm) if out.armed else (0.0, 0.0, 0.0, 0.0)
-    # clamped to [0, 1], NaN → 0 (written out, not a generator: this runs at the loop rate)
-    m0 = a if 0.0 <= a <= 1.0 else (1.0 if a > 1.0 else 0.0)
-    m1 = b if 0.0 <= b <= 1.0 else (1.0 if b > 1.0 else 0.0)
-    m2 = c if 0.0 <= c <= 1.0 else (1.0 if c > 1.0 else 0.0)
-    m3 = d if 0.0 <= d <= 1.0 else (1.0 if d > 1.0 else 0.0)
+    m0, m1, m2, m3 = _unit_clamp(a), _unit_clamp(b), _unit_clamp(c), _unit_clamp(d)
     mode = _CUSTOM_MODE_ENABLED | (_ARMED if out.armed else 0)
     # wire order: time_usec, flags, controls[16], mode
     return (out.timestamp_us, _LOCKSTEP if out.lockstep else 0, m0, m1, m2, m3, *_ZERO12, mode)
@@ -340,17 +341,8 @@ def hil_actuator_outputs(frame: Frame, v: Values) -> ActuatorOutputs:
     motors → 0 (below) or 1 (above)."""
     armed = bool(int(v[18]) & _ARMED)
     if armed:
-        a, b, c, d = v[2], v[3], v[4], v[5]
-        # written out, not a generator (this runs at the loop rate); NaN fails both comparisons → 0
-        rotor = wire_to_seed(
-            frame,
-            (
-                a if 0.0 <= a <= 1.0 else (1.0 if a > 1.0 else 0.0),
-                b if 0.0 <= b <= 1.0 else (1.0 if b > 1.0 else 0.0),
-                c if 0.0 <= c <= 1.0 else (1.0 if c > 1.0 else 0.0),
-                d if 0.0 <= d <= 1.0 else (1.0 if d > 1.0 else 0.0),
-            ),
-        )
+        clamped = (_unit_clamp(v[2]), _unit_clamp(v[3]), _unit_clamp(v[4]), _unit_clamp(v[5]))
+        rotor = wire_to_seed(frame, clamped)
     else:
         rotor = (0.0, 0.0, 0.0, 0.0)
     return ActuatorOutputs(int(v[0]), rotor, armed, bool(int(v[1]) & _LOCKSTEP))
