@@ -42,7 +42,7 @@ def test_a_missing_line_is_reported_once_the_child_has_exited() -> None:
     kid = Child("short", [sys.executable, "-c", "print('bye')"])
     try:
         start = time.monotonic()
-        with pytest.raises(ChildError, match=r"exited.*bye"):
+        with pytest.raises(ChildError, match=r"(?s)exited.*bye"):
             kid.wait_line("never", 60.0)
         assert time.monotonic() - start < 30.0  # did not sit out the whole timeout
         assert kid.returncode == 0
