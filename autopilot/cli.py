@@ -14,9 +14,9 @@ from pathlib import Path
 from autopilot import runtime
 from autopilot.airframe import Frame, Vehicle, VehicleFileError, load_builtin_vehicle, load_vehicle
 from autopilot.app import AppConfig, FlightController
-from autopilot.commander import ScriptError, parse_script
 from autopilot.mavlink.link import LinkConfig
 from autopilot.params import ParamError, ParamStore, load_params
+from autopilot.setpoint_script import ScriptError, parse_script
 
 
 class CliError(ValueError):
@@ -119,7 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--ground-truth", action="store_true", help="fly on HIL_STATE_QUATERNION, not the estimator"
     )
-    ap.add_argument("--script", help="setpoint script 'T:E,N,U[,YAW];...' (see autopilot.commander)")
+    ap.add_argument("--script", help="setpoint script 'T:E,N,U[,YAW];...' (see autopilot.setpoint_script)")
     ap.add_argument("--duration", type=float, help="simulated seconds to run, then exit")
     ap.add_argument("--log-dir", type=Path, help="write flight.csv, summary.json and the .tlog files here")
     ap.add_argument("--gcs-port", type=int, help="ground-station link UDP port (default 18570+N; 0 = any)")

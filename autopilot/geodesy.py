@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+import numpy.typing as npt
 import pymap3d
 
 from autopilot.rotation import Vec3
@@ -48,6 +50,13 @@ class LocalFrame:
         """ENU coordinates [m] of a geodetic point (pymap3d, exact)."""
         e, n, u = pymap3d.geodetic2enu(lat_deg, lon_deg, alt_m, self.lat_deg, self.lon_deg, self.alt_m)
         return (float(e), float(n), float(u))
+
+    def geodetic_to_enu_array(
+        self, lat_deg: npt.ArrayLike, lon_deg: npt.ArrayLike, alt_m: npt.ArrayLike
+    ) -> npt.NDArray[np.float64]:
+        """ENU coordinates [m] of many geodetic points at once, as an (N, 3) array (pymap3d, exact)."""
+        e, n, u = pymap3d.geodetic2enu(lat_deg, lon_deg, alt_m, self.lat_deg, self.lon_deg, self.alt_m)
+        return np.column_stack([e, n, u])
 
     def enu_to_geodetic(self, e_m: float, n_m: float, u_m: float) -> Vec3:
         """Geodetic (lat [deg], lon [deg], alt [m]) of an ENU point [m]."""

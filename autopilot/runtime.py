@@ -25,8 +25,9 @@ import asyncio
 import gc
 import importlib.util
 import os
+import socket
 import time
-from collections.abc import Coroutine
+from collections.abc import Callable, Coroutine
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
@@ -253,6 +254,33 @@ def tune_gc() -> None:
 
 
 BUSY_POLL_MAX_US = 100_000
+
+
+def busy_poll(
+    sock: socket.socket,
+    on_datagram: Callable[[bytes, tuple[str, int]], None],
+    done: Callable[[], bool],
+    budget_us: int,
+) -> None:
+    """Read the non-blocking ``sock`` directly, handing each datagram to ``on_datagram``, until
+    ``done()`` or ``budget_us`` [µs] of spinning without data (0: read what is there and return).
+
+    A sleeping process is woken by the kernel, on a virtual machine tens of µs after the datagram; a
+    polling one sees it at once (see the module docstring for when that pays). Both lockstep sides,
+    the autopilot's simulator link and the plant, poll this way.
+    """
+    deadline = time.perf_counter() + budget_us * 1e-6
+    recv = sock.recvfrom
+    while not done():
+        try:
+            data, addr = recv(65536)
+        except BlockingIOError:
+            if time.perf_counter() > deadline:
+                return
+            continue
+        except OSError:
+            return
+        on_datagram(data, addr)
 
 
 def add_process_arguments(ap: argparse.ArgumentParser, *, busy_poll_help: str) -> None:

@@ -40,6 +40,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from autopilot import runtime
 from autopilot.airframe import Vehicle
 from autopilot.clock import WallClock
+from autopilot.geodesy import LocalFrame
 from autopilot.mavlink.codec import MavlinkCodec, MAVLinkMessage
 from autopilot.mavlink.hil import (
     HIL_ACTUATOR_CONTROLS,
@@ -126,6 +127,22 @@ class _Link:
     last_actuator_wall_s: float = 0.0
     answered: asyncio.Future[None] | None = None
     waiting_for_us: int = -1
+
+
+def ground_truth(state: PlantState, frame: LocalFrame) -> GroundTruth:
+    """The true state as the simulator publishes it, geodetic about ``frame`` (the plant's home)."""
+    lat, lon, alt = frame.enu_to_geodetic(*state.pos_enu_m)
+    return GroundTruth(
+        timestamp_us=state.time_us,
+        lat_deg=lat,
+        lon_deg=lon,
+        alt_amsl_m=alt,
+        pos_enu_m=state.pos_enu_m,
+        vel_enu_m_s=state.vel_enu_m_s,
+        q_enu_flu=state.q_enu_flu,
+        rate_flu_rad_s=state.rate_flu_rad_s,
+        accel_flu_m_s2=state.specific_force_flu_m_s2,
+    )
 
 
 def _expire(fut: asyncio.Future[None]) -> None:
@@ -225,20 +242,6 @@ class PlantServer:
 
     # --- the loop --------------------------------------------------------------------------------
 
-    def _truth(self, state: PlantState) -> GroundTruth:
-        lat, lon, alt = self.sensors.local_frame.enu_to_geodetic(*state.pos_enu_m)
-        return GroundTruth(
-            timestamp_us=state.time_us,
-            lat_deg=lat,
-            lon_deg=lon,
-            alt_amsl_m=alt,
-            pos_enu_m=state.pos_enu_m,
-            vel_enu_m_s=state.vel_enu_m_s,
-            q_enu_flu=state.q_enu_flu,
-            rate_flu_rad_s=state.rate_flu_rad_s,
-            accel_flu_m_s2=state.specific_force_flu_m_s2,
-        )
-
     def _send_sensors(self, y: FloatArray, time_us: int) -> PlantState | None:
         """``[HIL_GPS +] HIL_SENSOR`` of the state in the plant kernel's array ``y`` at ``time_us``.
 
@@ -267,7 +270,9 @@ class PlantServer:
         """HIL_STATE_QUATERNION of ``state``."""
         target, transport = self._link.peer, self._link.transport
         if target is not None and transport is not None:
-            transport.sendto(pack_hil_state_quaternion(self.codec, self._truth(state)), target)
+            transport.sendto(
+                pack_hil_state_quaternion(self.codec, ground_truth(state, self.sensors.local_frame)), target
+            )
 
     def _expect_answer(self, time_us: int) -> asyncio.Future[None]:
         """A future the controller's actuator message for the step at ``time_us`` completes (made
@@ -279,21 +284,8 @@ class PlantServer:
 
     def _busy_poll(self, answered: asyncio.Future[None], budget_us: int) -> None:
         """Read the socket directly until ``answered`` is done or ``budget_us`` passes (see config)."""
-        sock = self._sock
-        if sock is None:
-            return
-        deadline = time.perf_counter() + budget_us * 1e-6
-        recv = sock.recvfrom
-        while not answered.done():
-            try:
-                data, addr = recv(65536)
-            except BlockingIOError:
-                if time.perf_counter() > deadline:
-                    return
-                continue
-            except OSError:
-                return
-            self.on_datagram(data, addr)
+        if self._sock is not None:
+            runtime.busy_poll(self._sock, self.on_datagram, answered.done, budget_us)
 
     def _rotor_command(self) -> tuple[float, float, float, float]:
         out = self._link.last_actuator

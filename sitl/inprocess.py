@@ -1,7 +1,12 @@
-"""Closed loop in one process, no sockets: cascade + plant on simulated time.
+"""Closed loop in one process, no sockets: the flight core and the plant on simulated time.
 
-This is the flight core's own test bench (and, until the two-process SITL exists, the main job).
-The controller sees the plant's ground truth; loop rates follow ``LOOP_ATT_HZ`` and ``LOOP_POS_HZ``.
+The loop drives the same :class:`~autopilot.core.FlightCore` as the autopilot process, in the same
+order of a control period (sample in, :meth:`~FlightCore.control`, :meth:`~FlightCore.after_output`),
+so it flies the app's schedule: the navigator and the position law in their own periods after the
+output, the attitude setpoint of a position period flying from the next period. The core runs in
+ground-truth mode on the plant's true state (as the simulator publishes it, about the default home,
+which is also the core's origin, so the local position is taken as it is); the setpoints of a schedule reach the navigator as offboard setpoints, as the
+autopilot's ``--script`` does, and the vehicle is armed in OFFBOARD from the first period.
 """
 
 from __future__ import annotations
@@ -13,11 +18,14 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from autopilot.airframe import Frame, Vehicle, load_builtin_vehicle, load_vehicle
-from autopilot.control.cascade import Cascade
-from autopilot.messages import AttitudeSetpoint, TrajectorySetpoint, VehicleState
+from autopilot.core import FlightCore
+from autopilot.geodesy import LocalFrame
+from autopilot.messages import TrajectorySetpoint, VehicleState
 from autopilot.params import ParamStore
 from autopilot.rotation import quat_to_euler
+from sitl.bridge import ground_truth
 from sitl.dynamics import Plant, PlantState
+from sitl.sensors import DEFAULT_HOME
 
 SetpointSchedule = Callable[[float], TrajectorySetpoint]
 
@@ -35,12 +43,33 @@ def state_of(plant_state: PlantState) -> VehicleState:
 
 @dataclass(frozen=True, slots=True)
 class Sample:
-    """One logged control period."""
+    """One logged control period.
+
+    Attributes:
+        t_s: simulated time [s].
+        state: the plant's state at ``t_s``.
+        setpoint: the trajectory setpoint the position law last worked on (the schedule's, before
+            the first position period).
+        saturated: the mixer saturated in this period.
+    """
 
     t_s: float
     state: PlantState
     setpoint: TrajectorySetpoint
     saturated: bool
+
+
+class _Schedule:
+    """A schedule as the core's setpoint source: armed throughout."""
+
+    def __init__(self, schedule: SetpointSchedule) -> None:
+        self._schedule = schedule
+
+    def armed(self, t_s: float) -> bool:  # noqa: ARG002 - the source interface
+        return True
+
+    def setpoint(self, t_s: float, timestamp_us: int) -> TrajectorySetpoint:  # noqa: ARG002
+        return self._schedule(t_s)
 
 
 def fly(
@@ -54,30 +83,30 @@ def fly(
 ) -> list[Sample]:
     """Fly ``schedule`` (simulated time [s] → setpoint) for ``duration_s`` and return the log.
 
-    The attitude loop and mixer run every ``1/LOOP_ATT_HZ``; the position loop every
-    ``1/LOOP_POS_HZ`` (rounded to a whole number of attitude periods); the plant advances one attitude
-    period per step with the last rotor command held.
+    One plant step per control period (``1/LOOP_ATT_HZ``) with that period's outputs held; the
+    position loop runs every ``LOOP_ATT_HZ / LOOP_POS_HZ`` periods, as in the autopilot process.
     """
     p = params or ParamStore()
-    cascade = Cascade(vehicle, p)
     plant = plant or Plant(vehicle)
-    att_hz = p.get_int("LOOP_ATT_HZ")
-    dt_att = 1.0 / att_hz
-    pos_every = max(1, round(att_hz / p.get_int("LOOP_POS_HZ")))
-    dt_pos = pos_every * dt_att
+    home = (DEFAULT_HOME.lat_deg, DEFAULT_HOME.lon_deg, DEFAULT_HOME.alt_amsl_m)
+    core = FlightCore(vehicle, p, ground_truth=True, script=_Schedule(schedule), origin_lla=home)
+    frame = LocalFrame(*home)
+    w_max = vehicle.rotor_speed_max_rad_s
     state = initial or plant.initial_state()
-    att_sp: AttitudeSetpoint | None = None
+    dt_s = core.period_us / 1e6
+    t0_us = state.time_us
     log: list[Sample] = []
-    steps = round(duration_s / dt_att)
-    for k in range(steps):
-        t = k * dt_att
-        sp = schedule(t)
-        vs = state_of(state)
-        if k % pos_every == 0 or att_sp is None:
-            att_sp = cascade.update_position(sp, vs, dt_pos)
-        cmd = cascade.update_attitude(att_sp, vs)
-        log.append(Sample(t, state, sp, cmd.saturated))
-        state = plant.advance(state, cmd.speed_rad_s, dt_att)
+    for _ in range(round(duration_s / dt_s)):
+        now_us = state.time_us
+        core.on_sensor(now_us, None, None, None)  # the time of the step: the core flies the truth
+        core.on_truth(ground_truth(state, frame), local=True)
+        out = core.control(now_us)
+        core.after_output(now_us)
+        sp = core.last_sp or schedule((now_us - t0_us) / 1e6)
+        cmd = core.rotor_command
+        log.append(Sample((now_us - t0_us) / 1e6, state, sp, cmd is not None and cmd.saturated))
+        n = out.rotor_norm if out.armed else (0.0, 0.0, 0.0, 0.0)
+        state = plant.advance(state, (n[0] * w_max, n[1] * w_max, n[2] * w_max, n[3] * w_max), dt_s)
     return log
 
 

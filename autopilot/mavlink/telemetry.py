@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.airframe import Frame
+from autopilot.core import FlightCore
 from autopilot.geodesy import LocalFrame
 from autopilot.health import LoopHealthReport
 from autopilot.mavlink.codec import MavlinkCodec, MAVLinkMessage
@@ -114,6 +115,36 @@ class TelemetrySnapshot:
     mission_seq: int = 0
     mission_total: int = 0
     mission_state: int = 1
+
+
+def snapshot_of(
+    core: FlightCore, *, now_us: int, sim_healthy: bool, loop: LoopHealthReport
+) -> TelemetrySnapshot:
+    """The snapshot of ``core`` at ``now_us`` [µs, the loop's clock]; ``sim_healthy``: the simulator
+    link is up (the sensors are then reported healthy); ``loop``: the control loop's health."""
+    nav = core.navigator
+    state = core.state()
+    att_sp = core.att_sp
+    return TelemetrySnapshot(
+        time_boot_us=core.time_boot_us(now_us),
+        state=state,
+        frame=core.local_frame(),
+        home=nav.home,
+        armed=nav.armed,
+        mode=nav.mode,
+        landed=nav.landed,
+        gps=core.gps,
+        rotor_norm=core.rotor_norm,
+        airframe=core.vehicle.frame,
+        setpoint=core.last_sp if nav.armed else None,
+        attitude_q_enu_flu_d=att_sp.q_enu_flu_d if att_sp is not None and nav.armed else None,
+        thrust_norm=core.thrust_norm,
+        sensors_healthy=SENSOR_BITS if (state is not None and sim_healthy) else 0,
+        prearm_ok=state is not None and sim_healthy and not nav.armed,
+        battery_voltage_v=core.battery.voltage_v,
+        battery_remaining=core.battery.remaining,
+        loop=loop,
+    )
 
 
 def _ms(s: TelemetrySnapshot) -> int:

@@ -147,8 +147,11 @@ def start_plant(out_dir: Path, *extra: str, frame: str = "x", cpu: int | None = 
 def start_autopilot(
     port: int, out_dir: Path, *extra: str, frame: str = "x", cpu: int | None = PAIR_CPU
 ) -> Proc:
-    """Autopilot talking to the plant at ``port``, logging into ``out_dir``."""
+    """Autopilot talking to the plant at ``port``, logging into ``out_dir``; its ground links bind
+    ephemeral ports unless ``extra`` says otherwise (tests must not collide with another SITL)."""
     pin = ("--cpu", str(cpu)) if cpu is not None else ()
+    if "--gcs-port" not in extra and "--no-mavlink" not in extra:
+        extra = ("--gcs-port", "0", "--api-port", "0", *extra)
     return spawn(
         [
             "-m",

@@ -1,4 +1,8 @@
-"""A scripted setpoint sequence: the way to command the vehicle until the MAVLink ground interface exists.
+"""A scripted setpoint sequence (``autopilot --script``): offboard position setpoints by simulated time.
+
+The flight core feeds the item in force to the navigator as an offboard setpoint each navigator
+period, switching to OFFBOARD and arming at the first item: a way to fly without a ground station
+(benchmarks, closed-loop checks).
 
 Script syntax (``--script``): items ``T:E,N,U[,YAW]`` separated by ``;``, where ``T`` is the simulated
 time [s] from which the item holds, ``E, N, U`` the position in metres east, north and up of the local
@@ -63,7 +67,7 @@ def parse_script(text: str) -> tuple[ScriptItem, ...]:
     return tuple(items)
 
 
-class ScriptedCommander:
+class SetpointScript:
     """Setpoints from a parsed script, as a function of simulated time."""
 
     __slots__ = ("_items",)

@@ -1,0 +1,121 @@
+"""The autopilot's flight log: ``flight.csv`` (state, paired truth, setpoint) and ``summary.json``.
+
+Rows are kept in memory while flying (one per flown control period, from the flight core's row sink)
+and written at exit, so the control loop never touches a file. The ground truth arrives in its own
+datagram after the step's sensors, so it is not paired with a row when the row is made: every truth
+message is kept (as its raw frame, decoded only at exit) with its *timeline* (the simulator restarts
+seen so far), and each row is paired at exit with the latest truth of its own timeline whose time is
+not after the row's.
+"""
+
+from __future__ import annotations
+
+import bisect
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from autopilot.geodesy import LocalFrame
+from autopilot.mavlink.codec import MavlinkCodec
+from autopilot.mavlink.hil import HIL_STATE_QUATERNION, HilDecodeError, hil_state_quaternion_truth
+from autopilot.messages import GroundTruth, VehicleState
+from autopilot.rotation import Vec3
+
+HEADER = (
+    "time_us",
+    "x_enu_m",
+    "y_enu_m",
+    "z_enu_m",
+    "vx_enu_m_s",
+    "vy_enu_m_s",
+    "vz_enu_m_s",
+    "qw",
+    "qx",
+    "qy",
+    "qz",
+    "truth_x_enu_m",
+    "truth_y_enu_m",
+    "truth_z_enu_m",
+    "truth_qw",
+    "truth_qx",
+    "truth_qy",
+    "truth_qz",
+    "sp_x_enu_m",
+    "sp_y_enu_m",
+    "sp_z_enu_m",
+)
+
+
+class FlightLog:
+    """Rows and truth messages of one run, written by :meth:`write`."""
+
+    def __init__(self) -> None:
+        self._rows: list[tuple[float, ...]] = []
+        self._row_epoch: list[int] = []
+        self._truth: list[tuple[int, bytes | GroundTruth]] = []
+        self.epoch = 0  # the simulator timeline: restarts seen so far
+
+    def record(self, now_us: int, state: VehicleState, sp_pos_enu_m: Vec3) -> None:
+        """One flown period: time [µs], the state flown on, the position setpoint [m, ENU]."""
+        self._rows.append((now_us, *state.pos_enu_m, *state.vel_enu_m_s, *state.q_enu_flu, *sp_pos_enu_m))
+        self._row_epoch.append(self.epoch)
+
+    def truth(self, item: bytes | GroundTruth) -> None:
+        """A ground-truth message: a raw HIL_STATE_QUATERNION frame, or already decoded."""
+        self._truth.append((self.epoch, item))
+
+    def new_timeline(self) -> None:
+        """The simulator restarted its time."""
+        self.epoch += 1
+
+    def _paired_truth(self) -> list[tuple[float, ...]]:
+        """(lat, lon, alt, qw, qx, qy, qz) of each row's truth (NaN where there is none)."""
+        codec = MavlinkCodec(255, 0)
+        none = (math.nan,) * 7
+        by_epoch: dict[int, list[tuple[int, tuple[float, ...]]]] = {}
+        for epoch, item in self._truth:
+            truth: GroundTruth | None
+            if isinstance(item, GroundTruth):
+                truth = item
+            else:
+                values = codec.unpack(HIL_STATE_QUATERNION, item)
+                try:
+                    truth = None if values is None else hil_state_quaternion_truth(values)
+                except HilDecodeError:
+                    truth = None
+            if truth is not None:
+                by_epoch.setdefault(epoch, []).append(
+                    (truth.timestamp_us, (truth.lat_deg, truth.lon_deg, truth.alt_amsl_m, *truth.q_enu_flu))
+                )
+        times: dict[int, list[int]] = {}
+        for epoch, entries in by_epoch.items():
+            entries.sort(key=lambda e: e[0])
+            times[epoch] = [t for t, _ in entries]
+        out: list[tuple[float, ...]] = []
+        for row, epoch in zip(self._rows, self._row_epoch, strict=True):
+            i = bisect.bisect_right(times.get(epoch, []), row[0]) - 1
+            out.append(by_epoch[epoch][i][1] if i >= 0 else none)
+        return out
+
+    def write(
+        self, log_dir: Path, summary: dict[str, object], origin: tuple[float, float, float] | None
+    ) -> None:
+        """``summary.json`` and ``flight.csv`` into ``log_dir``; the truth positions are taken to ENU
+        about ``origin`` (lat, lon [deg], alt [m]; NaN columns without one)."""
+        log_dir.mkdir(parents=True, exist_ok=True)
+        (log_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+        logged = np.array(self._rows, dtype=float).reshape(-1, 14)
+        truth_cols = np.array(self._paired_truth(), dtype=float).reshape(-1, 7)
+        truth_enu = np.full((len(logged), 3), math.nan)
+        if origin is not None and len(logged):
+            truth_enu = LocalFrame(*origin).geodetic_to_enu_array(
+                truth_cols[:, 0], truth_cols[:, 1], truth_cols[:, 2]
+            )
+        with (log_dir / "flight.csv").open("w", newline="", encoding="utf-8") as f:
+            writer = csv.writer(f)
+            writer.writerow(HEADER)
+            for row, tru, tq in zip(logged, truth_enu, truth_cols[:, 3:], strict=True):
+                writer.writerow([int(row[0]), *row[1:11], *tru, *tq, *row[11:14]])
