@@ -116,7 +116,8 @@ class Cascade:
         check_setpoint(sp)
         check_state(state)
         acc_sp = self.position.update(sp, state, dt_s)
-        if self.attitude_gains.geometric:
+        # the ATT_LAW flag the PID's horizontal limit (so saturated_xy) was computed with picks the law
+        if self.position_gains.geometric:
             return geometric_tilt(acc_sp, self._tilt_max_rad)
         return euler_tilt(acc_sp, self._tilt_max_rad)
 

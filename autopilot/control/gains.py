@@ -26,6 +26,8 @@ class PositionGains:
         acc_up_max_m_s2: largest commanded z̈_c [m/s²].
         acc_down_max_m_s2: largest commanded −z̈_c [m/s²].
         tilt_max_rad: tilt clamp [rad].
+        geometric: the tilt is extracted by the geometric law (``ATT_LAW = 1``), whose clamp lets
+            through ``tan(tilt_max)`` times the specific thrust, not eq. (27)'s ``tilt_max`` times it.
     """
 
     kp: Vec3
@@ -40,10 +42,11 @@ class PositionGains:
     acc_up_max_m_s2: float
     acc_down_max_m_s2: float
     tilt_max_rad: float
+    geometric: bool
 
     @classmethod
     def from_params(cls, p: ParamStore) -> PositionGains:
-        """Read the ``PC_*`` and ``MPC_*`` parameters."""
+        """Read the ``PC_*`` and ``MPC_*`` parameters, and ``ATT_LAW`` for the tilt law's clamp."""
         return cls(
             kp=(p.get("PC_X_P"), p.get("PC_Y_P"), p.get("PC_Z_P")),
             kd=(p.get("PC_X_D"), p.get("PC_Y_D"), p.get("PC_Z_D")),
@@ -57,6 +60,7 @@ class PositionGains:
             acc_up_max_m_s2=p.get("MPC_ACC_UP_MAX"),
             acc_down_max_m_s2=p.get("MPC_ACC_DOWN_MAX"),
             tilt_max_rad=math.radians(p.get("MPC_TILTMAX_AIR")),
+            geometric=p.get_int("ATT_LAW") == 1,
         )
 
 

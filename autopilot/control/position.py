@@ -10,7 +10,9 @@ Two practical additions, both inactive for small errors so the law *is* eq. 21 n
   cascade has the same effect).
 * **Acceleration limits with anti-windup.** The vertical command is limited to
   ``[−MPC_ACC_DOWN_MAX, MPC_ACC_UP_MAX]`` (keeping the specific thrust ``z̈_c + g`` positive for eq. 27),
-  and the horizontal command to what the tilt clamp can deliver, ``(z̈_c + g) tan(tilt_max)``. An
+  and the horizontal command to what the tilt clamp of the selected tilt law lets through,
+  ``r (z̈_c + g)`` with ``r = tilt_max`` for eq. (27) and ``tan(tilt_max)`` for the geometric law
+  (:func:`~autopilot.control.tilt.horizontal_limit_ratio`, the definition the clamp itself uses). An
   axis whose output is limited does not integrate an error that would push it further into the
   limit (conditional integration), and each integral contribution is bounded.
 * **Integration band.** An axis integrates only while its error is within ``PC_I_BAND`` and its
@@ -23,12 +25,11 @@ from __future__ import annotations
 
 import math
 
-from autopilot.airframe import STANDARD_GRAVITY_M_S2
 from autopilot.control.gains import PositionGains
+from autopilot.control.tilt import horizontal_limit_ratio, limit_horizontal, specific_thrust
 from autopilot.messages import AccelerationSetpoint, TrajectorySetpoint, VehicleState
 from autopilot.rotation import Vec3, wrap_pi
 
-_G = STANDARD_GRAVITY_M_S2
 _MOVING_M_S = 0.2  # |velocity feed-forward| above which an axis counts as being moved
 
 
@@ -38,11 +39,11 @@ class PositionPid:
     Holds only the integrator state; gains are replaced with :meth:`set_gains`.
     """
 
-    __slots__ = ("_gains", "_int_x", "_int_y", "_int_z", "_tan_tilt_max")
+    __slots__ = ("_gains", "_int_x", "_int_y", "_int_z", "_xy_ratio")
 
     def __init__(self, gains: PositionGains) -> None:
         self._gains = gains
-        self._tan_tilt_max = math.tan(gains.tilt_max_rad)
+        self._xy_ratio = horizontal_limit_ratio(gains.tilt_max_rad, geometric=gains.geometric)
         self._int_x = 0.0
         self._int_y = 0.0
         self._int_z = 0.0
@@ -50,7 +51,7 @@ class PositionPid:
     def set_gains(self, gains: PositionGains) -> None:
         """Use new gains from the next update on (integrator kept, re-bounded)."""
         self._gains = gains
-        self._tan_tilt_max = math.tan(gains.tilt_max_rad)
+        self._xy_ratio = horizontal_limit_ratio(gains.tilt_max_rad, geometric=gains.geometric)
         self._clamp_integrators()
 
     def reset(self) -> None:
@@ -111,14 +112,13 @@ class PositionPid:
 
         az = min(g.acc_up_max_m_s2, max(-g.acc_down_max_m_s2, az_unsat))
         saturated_z = az != az_unsat
-        # Horizontal acceleration the tilt clamp can buy at this specific thrust (seed eq. 27 inverted).
-        a_xy_max = (az + _G) * self._tan_tilt_max
-        a_xy = math.hypot(ax, ay)
-        saturated_xy = a_xy > a_xy_max
+        # Limit to what the selected law's tilt clamp lets through at this specific thrust, with the
+        # ratio, specific thrust and limiting the clamp in tilt.py uses (seed eq. 27 inverted, or its
+        # geometric form): saturated_xy, and with it the integrator freeze below, is then set exactly
+        # while the applied tilt is clamped. A formula of its own here would leave a band of commands
+        # that are clamped but not flagged, in which the integrator winds up.
         ax_unsat, ay_unsat = ax, ay
-        if saturated_xy:
-            scale = a_xy_max / a_xy
-            ax, ay = ax * scale, ay * scale
+        ax, ay, saturated_xy = limit_horizontal(ax, ay, specific_thrust(az) * self._xy_ratio)
 
         if sp.pos_enu_m is not None and dt_s > 0.0:
             kix, kiy, kiz = g.ki

@@ -7,7 +7,11 @@ Two forms, one per attitude law:
 * :func:`geometric_tilt` aligns the body z axis exactly with the specific-thrust vector
   (Lee et al. 2010, the seed's reference 3), which stays correct at large tilt.
 
-Both clamp the tilt of the body z axis from vertical to ``tilt_max_rad``.
+Both clamp the tilt of the body z axis from vertical to ``tilt_max_rad``. Each clamp is a bound on the
+horizontal command relative to the specific thrust, ``|(ẍ_c, ÿ_c)| ≤ r (z̈_c + g)``, with the ratio ``r``
+of :func:`horizontal_limit_ratio`; the position PID limits its output and raises ``saturated_xy`` (its
+anti-windup flag) with the same ratio, the same :func:`specific_thrust` and the same
+:func:`limit_horizontal`, so the flag is set exactly when the clamp here is what bounds the tilt.
 """
 
 from __future__ import annotations
@@ -19,9 +23,40 @@ from autopilot.messages import AccelerationSetpoint, AttitudeSetpoint
 from autopilot.rotation import euler_to_quat, matrix_to_quat
 
 _G = STANDARD_GRAVITY_M_S2
-_MIN_SPECIFIC_THRUST_M_S2 = (
-    0.1 * _G
-)  # guard for the division in eq. (27); the position law keeps it ≥ g − acc_down
+_MIN_SPECIFIC_THRUST_M_S2 = 0.1 * _G  # guard for the division in eq. (27) (reached if acc_down > 0.9 g)
+
+
+def specific_thrust(acc_up_m_s2: float) -> float:
+    """The specific thrust ``z̈_c + g`` of eq. (27)–(28) [m/s²], kept above the division guard."""
+    return max(_MIN_SPECIFIC_THRUST_M_S2, acc_up_m_s2 + _G)
+
+
+def horizontal_limit_ratio(tilt_max_rad: float, *, geometric: bool) -> float:
+    """Largest ``|(ẍ_c, ÿ_c)| / (z̈_c + g)`` that the tilt clamp of the selected law lets through.
+
+    * :func:`euler_tilt` (eq. 27): the matrix of eq. (26) is orthogonal, so
+      ``√(φ_d² + θ_d²) = |(ẍ_c, ÿ_c)| / (z̈_c + g)`` and clamping the angle at ``tilt_max`` clamps the
+      ratio at ``tilt_max`` itself (the small-angle form, below ``tan(tilt_max)``).
+    * :func:`geometric_tilt`: ``b₃ ∝ (ẍ_c, ÿ_c, z̈_c + g)`` tilts by ``atan(ratio)``, so ``tan(tilt_max)``.
+
+    Args:
+        tilt_max_rad: tilt clamp [rad], below π/2.
+        geometric: True for :func:`geometric_tilt` (``ATT_LAW = 1``), False for :func:`euler_tilt`.
+    """
+    return math.tan(tilt_max_rad) if geometric else tilt_max_rad
+
+
+def limit_horizontal(ax: float, ay: float, limit_m_s2: float) -> tuple[float, float, bool]:
+    """Scale ``(ax, ay)`` down to length ``limit_m_s2``, keeping its direction.
+
+    Returns:
+        The limited ``(ax, ay)`` and whether the limit was active.
+    """
+    a_xy = math.hypot(ax, ay)
+    if a_xy > limit_m_s2:
+        scale = limit_m_s2 / a_xy
+        return ax * scale, ay * scale, True
+    return ax, ay, False
 
 
 def euler_tilt(acc_sp: AccelerationSetpoint, tilt_max_rad: float) -> AttitudeSetpoint:
@@ -29,7 +64,9 @@ def euler_tilt(acc_sp: AccelerationSetpoint, tilt_max_rad: float) -> AttitudeSet
 
         φ_d = (ẍ_c sψ − ÿ_c cψ) / (z̈_c + g),   θ_d = (ẍ_c cψ + ÿ_c sψ) / (z̈_c + g)
 
-    The clamp limits ``√(φ_d² + θ_d²)``, which bounds the true tilt ``acos(cφ cθ)`` from above.
+    The clamp limits ``√(φ_d² + θ_d²)``, which bounds the true tilt ``acos(cφ cθ)`` from above. It is
+    applied to ``(ẍ_c, ÿ_c)`` before the rotation by ψ, which is the same thing because eq. (26)'s matrix
+    is orthogonal, and lets the position PID share the one definition (:func:`horizontal_limit_ratio`).
 
     Args:
         acc_sp: commanded acceleration ẍ_c [m/s², ENU] and yaw ψ_d [rad].
@@ -40,15 +77,12 @@ def euler_tilt(acc_sp: AccelerationSetpoint, tilt_max_rad: float) -> AttitudeSet
         body-rate feed-forward of the yaw rate mapped through eq. (4).
     """
     ax, ay, az = acc_sp.acc_enu_m_s2
-    spec = max(_MIN_SPECIFIC_THRUST_M_S2, az + _G)
+    spec = specific_thrust(az)
+    ax, ay, _ = limit_horizontal(ax, ay, spec * horizontal_limit_ratio(tilt_max_rad, geometric=False))
     psi = acc_sp.yaw_rad
     s, c = math.sin(psi), math.cos(psi)
     roll = (ax * s - ay * c) / spec
     pitch = (ax * c + ay * s) / spec
-    tilt = math.hypot(roll, pitch)
-    if tilt > tilt_max_rad:
-        scale = tilt_max_rad / tilt
-        roll, pitch = roll * scale, pitch * scale
     # yaw-rate feed-forward mapped through eq. (4): (p, q, r) = W(φ, θ) (0, 0, ψ̇)
     yaw_rate = acc_sp.yaw_rate_rad_s
     cos_pitch = math.cos(pitch)
@@ -71,11 +105,8 @@ def geometric_tilt(acc_sp: AccelerationSetpoint, tilt_max_rad: float) -> Attitud
         tilt_max_rad: tilt clamp [rad], must be below π/2.
     """
     ax, ay, az = acc_sp.acc_enu_m_s2
-    tz = max(_MIN_SPECIFIC_THRUST_M_S2, az + _G)
-    txy = math.hypot(ax, ay)
-    txy_max = tz * math.tan(tilt_max_rad)
-    if txy > txy_max:
-        ax, ay = ax * txy_max / txy, ay * txy_max / txy
+    tz = specific_thrust(az)
+    ax, ay, _ = limit_horizontal(ax, ay, tz * horizontal_limit_ratio(tilt_max_rad, geometric=True))
     norm = math.sqrt(ax * ax + ay * ay + tz * tz)
     b3x, b3y, b3z = ax / norm, ay / norm, tz / norm
     hx, hy = math.cos(acc_sp.yaw_rad), math.sin(acc_sp.yaw_rad)

@@ -77,14 +77,17 @@ def test_z_integrator_removes_steady_offset_of_wrong_mass() -> None:
     assert z == pytest.approx(0.3, abs=0.01)
 
 
-def test_fifty_metre_error_asks_for_cruise_speed_and_limited_tilt() -> None:
-    g = pos_gains()
+@pytest.mark.parametrize("geometric", [False, True], ids=["euler", "geometric"])
+def test_fifty_metre_error_asks_for_cruise_speed_and_limited_tilt(geometric: bool) -> None:
+    g = pos_gains(geometric=geometric)
     pid = PositionPid(g)
     out = pid.update(TrajectorySetpoint(0, pos_enu_m=(50.0, -50.0, 50.0)), VehicleState(0), 0.02)
     ax, ay, az = out.acc_enu_m_s2
     assert out.saturated_xy and out.saturated_z
     assert az == pytest.approx(g.acc_up_max_m_s2)
-    assert math.hypot(ax, ay) == pytest.approx((az + G) * math.tan(g.tilt_max_rad))
+    # what the selected law's tilt clamp lets through: eq. (27)'s √(φ²+θ²) ≤ tilt_max, or the exact tan
+    ratio = math.tan(g.tilt_max_rad) if geometric else g.tilt_max_rad
+    assert math.hypot(ax, ay) == pytest.approx((az + G) * ratio)
     assert pid.integrator_enu_m_s2 == (0.0, 0.0, 0.0)
 
 
@@ -94,6 +97,105 @@ def test_velocity_only_setpoint_has_no_position_term() -> None:
         TrajectorySetpoint(0, vel_enu_m_s=(1.0, 0.0, 0.0)), VehicleState(0, pos_enu_m=(9, 9, 9)), 0.02
     )
     assert out.acc_enu_m_s2 == pytest.approx((pos_gains().kd[0] * 1.0, 0.0, 0.0))
+
+
+# --- anti-windup follows the tilt clamp that is applied ------------------------------------------
+
+TILT_LAWS = [False, True]
+TILT_LAW_IDS = ["euler", "geometric"]
+
+
+def applied_tilt(att: AttitudeSetpoint, geometric: bool) -> float:
+    """The angle each tilt law clamps: eq. (27)'s √(φ_d² + θ_d²), or the tilt of the geometric b₃."""
+    if geometric:
+        return math.acos(quat_rotate(att.q_enu_flu_d, (0.0, 0.0, 1.0))[2])
+    roll, pitch, _ = quat_to_euler(att.q_enu_flu_d)
+    return math.hypot(roll, pitch)
+
+
+def pid_then_tilt(
+    params: ParamStore, sp: TrajectorySetpoint, state: VehicleState
+) -> tuple[AccelerationSetpoint, AttitudeSetpoint]:
+    """One position-PID step and the tilt law ``ATT_LAW`` selects, as the cascade chains them."""
+    g = PositionGains.from_params(params)
+    acc = PositionPid(g).update(sp, state, 0.02)
+    tilt_fn = geometric_tilt if params.get_int("ATT_LAW") == 1 else euler_tilt
+    return acc, tilt_fn(acc, g.tilt_max_rad)
+
+
+@pytest.mark.parametrize("geometric", TILT_LAWS, ids=TILT_LAW_IDS)
+def test_setpoint_just_ahead_while_moving_away_fast_is_clamped_and_flagged(geometric: bool) -> None:
+    # 0.3 m ahead while moving at −2.9 m/s: ẍ_c = 2.2·2.9 + 1.2·0.3 = 6.74 m/s², between eq. (27)'s
+    # limit g·tilt_max = 5.99 and the exact g·tan(tilt_max) = 6.87 (tilt_max = 35°)
+    params = ParamStore({"ATT_LAW": int(geometric)})
+    tilt_max = math.radians(params.get("MPC_TILTMAX_AIR"))
+    sp = TrajectorySetpoint(0, pos_enu_m=(0.3, 0.0, 10.0))
+    state = VehicleState(0, pos_enu_m=(0.0, 0.0, 10.0), vel_enu_m_s=(-2.9, 0.0, 0.0))
+    acc, att = pid_then_tilt(params, sp, state)
+    clamped = applied_tilt(att, geometric) >= tilt_max - 1e-9
+    if not geometric:  # eq. (27) asks for 39.4° of pitch here: clamped at 35°, and so flagged
+        assert quat_to_euler(att.q_enu_flu_d)[1] == pytest.approx(tilt_max)
+        assert clamped
+    else:  # the exact law tilts atan(6.74/g) = 34.5°: neither clamped nor flagged
+        assert not clamped
+    assert acc.saturated_xy == clamped
+
+
+@pytest.mark.parametrize("geometric", TILT_LAWS, ids=TILT_LAW_IDS)
+def test_saturation_flag_is_set_exactly_while_the_applied_tilt_is_clamped(geometric: bool) -> None:
+    # MPC_ACC_DOWN_MAX = 9 lets z̈_c + g fall below the division guard 0.1 g of eq. (27): the flag must
+    # use the guarded specific thrust the clamp uses, too
+    params = ParamStore({"ATT_LAW": int(geometric), "MPC_ACC_DOWN_MAX": 9.0})
+    tilt_max = math.radians(params.get("MPC_TILTMAX_AIR"))
+    flagged = 0
+    for vz, z_d in ((0.0, 10.0), (1.5, 0.0), (-1.0, 12.0)):  # level, full descent command, climb
+        for k in range(401):
+            vx = -4.0 + 0.01 * k
+            sp = TrajectorySetpoint(0, pos_enu_m=(0.3, 0.0, z_d))
+            state = VehicleState(0, pos_enu_m=(0.0, 0.0, 10.0), vel_enu_m_s=(vx, 0.0, vz))
+            acc, att = pid_then_tilt(params, sp, state)
+            tilt = applied_tilt(att, geometric)
+            assert tilt <= tilt_max + 1e-9
+            if acc.saturated_xy:
+                assert tilt == pytest.approx(tilt_max, abs=1e-9), (vx, vz)
+                flagged += 1
+            else:
+                assert tilt < tilt_max - 1e-9, (vx, vz)
+    assert 0 < flagged < 3 * 401  # both sides of the limit were visited
+
+
+@pytest.mark.parametrize(("geometric", "vx"), [(False, -2.9), (True, -3.0)], ids=TILT_LAW_IDS)
+def test_integrator_does_not_grow_while_the_applied_tilt_is_clamped(geometric: bool, vx: float) -> None:
+    # a 0.3 m error (inside PC_I_BAND) with ẍ_c pushing further into the clamp: conditional integration
+    # must hold the integrator for 5 s, whichever tilt law is flown
+    params = ParamStore({"ATT_LAW": int(geometric)})
+    tilt_max = math.radians(params.get("MPC_TILTMAX_AIR"))
+    sp = TrajectorySetpoint(0, pos_enu_m=(0.3, 0.0, 10.0))
+    cascade = Cascade(VEHICLE, params)
+    clamped = VehicleState(0, pos_enu_m=(0.0, 0.0, 10.0), vel_enu_m_s=(vx, 0.0, 0.0))
+    for _ in range(250):
+        att = cascade.update_position(sp, clamped, 0.02)
+        assert applied_tilt(att, geometric) == pytest.approx(tilt_max)
+        assert cascade.position.integrator_enu_m_s2[0] == 0.0
+    # the same error does integrate (k_i e t = 0.05 · 0.3 · 5) while the tilt is not clamped
+    free = VehicleState(0, pos_enu_m=(0.0, 0.0, 10.0), vel_enu_m_s=(-1.0, 0.0, 0.0))
+    for _ in range(250):
+        att = cascade.update_position(sp, free, 0.02)
+        assert applied_tilt(att, geometric) < tilt_max
+    assert cascade.position.integrator_enu_m_s2[0] == pytest.approx(
+        params.get("PC_X_I") * 0.3 * 5.0, rel=1e-9
+    )
+
+
+def test_a_parameter_change_of_att_law_moves_the_pid_limit_with_the_tilt_law() -> None:
+    sp = TrajectorySetpoint(0, pos_enu_m=(0.3, 0.0, 10.0))
+    state = VehicleState(0, pos_enu_m=(0.0, 0.0, 10.0), vel_enu_m_s=(-2.9, 0.0, 0.0))
+    cascade = Cascade(VEHICLE, ParamStore())
+    tilt_max = cascade.position_gains.tilt_max_rad
+    assert applied_tilt(cascade.update_position(sp, state, 0.02), False) == pytest.approx(tilt_max)
+    cascade.apply_params(ParamStore({"ATT_LAW": 1}))  # PARAM_SET in flight: the geometric law tilts less
+    assert applied_tilt(cascade.update_position(sp, state, 0.02), True) < tilt_max
+    assert cascade.position.integrator_enu_m_s2[0] > 0.0  # no longer clamped, so it integrates
 
 
 # --- tilt ------------------------------------------------------------------------------------------
