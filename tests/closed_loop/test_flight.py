@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import pytest
@@ -83,6 +84,40 @@ def test_yaw_setpoint_across_pi_turns_the_short_way(vehicle: Vehicle) -> None:
     # the short way passes through ±180°, never near 0°: |ψ| stays above 160°
     assert min(abs(y) for y in yaws) > math.radians(160)
     assert abs(wrap_pi(yaws[-1] - goal_yaw)) < math.radians(1)
+
+
+@pytest.mark.parametrize(
+    ("start_yaw", "step"),
+    [(0.0, math.pi), (math.radians(30.0), math.pi), (math.radians(-100.0), 3.0), (0.0, math.radians(179.0))],
+    ids=["0+180deg", "30+180deg", "-100+3rad", "0+179deg"],
+)
+def test_geometric_law_completes_a_large_heading_step(
+    vehicle: Vehicle, start_yaw: float, step: float
+) -> None:
+    # Lee et al.'s e_R = sin(α) n vanishes at α = π and is weak near it: before the 2 sin(α/2) error a
+    # 180° step never turned, and 179° took 4.0 s to come within 3°
+    params = ParamStore({"ATT_LAW": 1})
+    goal = wrap_pi(start_yaw + step)
+    log = fly(
+        vehicle,
+        lambda t: TrajectorySetpoint(0, pos_enu_m=(0.0, 0.0, HOVER_Z), yaw_rad=goal),
+        5.0,
+        params=params,
+        initial=hovering(vehicle, yaw=start_yaw),
+    )
+    # heading change, unwrapped: a half turn goes +z (as the Euler law's (−π, π] wrap), 3 rad the short way
+    yaws = [quat_to_euler(s.state.q_enu_flu)[2] for s in log]
+    turned = [0.0]
+    for a, b in itertools.pairwise(yaws):
+        turned.append(turned[-1] + wrap_pi(b - a))
+    late = [s.t_s for s, d in zip(log, turned, strict=True) if abs(d - step) > math.radians(3)]
+    # within 3° of the goal after 2.6 s: at MC_YAWRATE_MAX a half turn takes 2 s, and the Euler law
+    # settles there in 2.39 s (2.40 s measured for this law)
+    assert late[-1] < 2.6
+    assert abs(turned[-1] - step) < math.radians(0.5)
+    yaw_rate_max = math.radians(params.get("MC_YAWRATE_MAX"))
+    assert max(abs(s.state.rate_flu_rad_s[2]) for s in log) < 1.05 * yaw_rate_max  # a bounded rate
+    assert max(math.dist(s.state.pos_enu_m, (0.0, 0.0, HOVER_Z)) for s in log) < 0.05
 
 
 def test_fifty_metre_error_never_commands_tilt_beyond_clamp(vehicle: Vehicle) -> None:

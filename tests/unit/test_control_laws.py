@@ -16,7 +16,7 @@ from autopilot.control.position import PositionPid
 from autopilot.control.tilt import euler_tilt, geometric_tilt
 from autopilot.messages import AccelerationSetpoint, AttitudeSetpoint, TrajectorySetpoint, VehicleState
 from autopilot.params import ParamStore
-from autopilot.rotation import euler_to_quat, quat_rotate, quat_to_euler, wrap_pi
+from autopilot.rotation import euler_to_quat, quat_multiply, quat_rotate, quat_to_euler, wrap_pi
 
 VEHICLE = load_builtin_vehicle(Frame.X)
 
@@ -309,6 +309,69 @@ def test_geometric_zero_error_zero_torque() -> None:
         AttitudeSetpoint(0, q, (0.0, 0.0, G)), VehicleState(0, q_enu_flu=q)
     )
     assert w.torque_flu_nm == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)
+
+
+def test_geometric_attitude_error_is_two_sin_half_angle_about_the_error_axis() -> None:
+    # R = R_d exp(α n^) with a general axis n (tilt and heading): e_R = 2 sin(α/2) n, so with Ω = 0,
+    # τ = −I k_R e_R (the yaw part is below its rate limit here)
+    q_d = euler_to_quat(0.2, -0.1, 1.0)
+    n = (0.48, -0.6, 0.64)
+    for alpha in (0.01, 0.3):
+        h = 0.5 * alpha
+        q = quat_multiply(q_d, (math.cos(h), n[0] * math.sin(h), n[1] * math.sin(h), n[2] * math.sin(h)))
+        w = GeometricAttitude(VEHICLE, att_gains()).update(
+            AttitudeSetpoint(0, q_d, (0.0, 0.0, G)), VehicleState(0, q_enu_flu=q)
+        )
+        g = att_gains()
+        expected = tuple(
+            -i * k * 2.0 * math.sin(h) * c for i, k, c in zip(VEHICLE.inertia_kg_m2, g.geo_kr, n, strict=True)
+        )
+        assert w.torque_flu_nm == pytest.approx(expected, rel=1e-9, abs=1e-15)
+
+
+@pytest.mark.parametrize(
+    ("yaw", "yaw_d"),
+    [
+        (0.0, 3.0),  # 3.0 rad to the left: the short way is +z
+        (0.0, -3.0),
+        (2.0, 2.0 - 3.0),
+        (-2.5, 0.5),  # 3.0 rad across ±π
+        (0.0, math.pi),  # exactly π: either way is as short; the Euler law turns +z, so must this
+        (0.7, 0.7 + math.pi),
+        (0.7, 0.7 - math.pi),  # the same attitude setpoint as 0.7 + π
+        (-1.2, -1.2 + math.pi),
+    ],
+)
+def test_geometric_law_turns_large_heading_errors_the_short_way_like_the_euler_law(
+    yaw: float, yaw_d: float
+) -> None:
+    # Lee et al.'s e_R = sin(α) n gave 0.125 N·m at 3.0 rad and 0 at π: a 180° step never turned
+    sp = AttitudeSetpoint(0, euler_to_quat(0.0, 0.0, yaw_d), (0.0, 0.0, G))
+    state = VehicleState(0, q_enu_flu=euler_to_quat(0.0, 0.0, yaw))
+    euler = EulerAttitudePd(VEHICLE, att_gains()).update(sp, state).torque_flu_nm
+    geo = GeometricAttitude(VEHICLE, att_gains()).update(sp, state).torque_flu_nm
+    short_way = math.copysign(1.0, wrap_pi(yaw_d - yaw))  # wrap_pi(±π) = +π: +z at exactly π
+    assert math.copysign(1.0, euler[2]) == short_way
+    assert math.copysign(1.0, geo[2]) == short_way
+    # both ask for the yaw-rate limit: the same yaw torque I_zz k_d MC_YAWRATE_MAX (equal default gains)
+    g = att_gains()
+    limit = VEHICLE.inertia_kg_m2[2] * g.geo_kw[2] * g.yaw_rate_max_rad_s
+    assert abs(geo[2]) == pytest.approx(limit, rel=1e-9)
+    assert geo[2] == pytest.approx(euler[2], rel=1e-9)
+    assert geo[0] == pytest.approx(0.0, abs=1e-12) and geo[1] == pytest.approx(0.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("yaw_d", [3.0, math.pi])
+def test_geometric_law_large_heading_error_asks_for_the_yaw_rate_limit_not_more(yaw_d: float) -> None:
+    g = att_gains()
+    sp = AttitudeSetpoint(0, euler_to_quat(0.0, 0.0, yaw_d), (0.0, 0.0, G))
+    law = GeometricAttitude(VEHICLE, g)
+    # turning the short way at MC_YAWRATE_MAX: no more yaw torque (the rate is bounded) ...
+    at_limit = VehicleState(0, rate_flu_rad_s=(0.0, 0.0, g.yaw_rate_max_rad_s))
+    assert law.update(sp, at_limit).torque_flu_nm[2] == pytest.approx(0.0, abs=1e-12)
+    # ... and faster than it: braking
+    beyond = VehicleState(0, rate_flu_rad_s=(0.0, 0.0, 1.5 * g.yaw_rate_max_rad_s))
+    assert law.update(sp, beyond).torque_flu_nm[2] < 0.0
 
 
 # --- the cascade refuses NaN/Inf ----------------------------------------------------------------
