@@ -45,7 +45,8 @@ from autopilot.messages import (
 )
 from autopilot.nav.mission import MissionStore
 from autopilot.nav.mission_executor import MissionExecutor
-from autopilot.nav.navigator import FlightMode, Navigator, NavOutput, OffboardTarget
+from autopilot.nav.navigator import Navigator
+from autopilot.nav.types import FlightMode, NavOutput, OffboardTarget
 from autopilot.params import ParamStore
 from autopilot.rotation import Vec3
 
@@ -338,7 +339,7 @@ class FlightCore:
         if nav.mode is not FlightMode.OFFBOARD:
             nav.set_mode(FlightMode.OFFBOARD, now_us, state)
         if not nav.armed:
-            nav.arm(now_us, state)
+            nav.commander.arm(now_us, state)
 
     # --- what the rest reads ---------------------------------------------------------------------
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from autopilot.nav.navigator import FlightMode
+from autopilot.nav.types import FlightMode
 
 _MAIN_POSCTL = 3
 _MAIN_AUTO = 4

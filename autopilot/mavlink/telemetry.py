@@ -30,7 +30,7 @@ from autopilot.mavlink.frames import (
 )
 from autopilot.mavlink.px4_modes import custom_mode
 from autopilot.messages import GpsSample, TrajectorySetpoint, VehicleState
-from autopilot.nav.navigator import FlightMode, Home, LandedState
+from autopilot.nav.types import FlightMode, Home, LandedState
 
 m2 = mavlink2
 

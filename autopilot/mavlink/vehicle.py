@@ -34,7 +34,8 @@ from autopilot.mavlink.telemetry import (
     loop_health_values,
 )
 from autopilot.messages import VehicleState
-from autopilot.nav.navigator import FlightMode, Navigator, OffboardTarget, Outcome, Result
+from autopilot.nav.navigator import Navigator
+from autopilot.nav.types import FlightMode, OffboardTarget, Outcome, Result
 
 m2 = mavlink2
 register()  # PROTOCOL_VERSION (id 300), absent from pymavlink 2.4.50's dialects, for encode and decode
@@ -244,8 +245,8 @@ class VehicleService:
                 return self._refuse(msg, sender, f"Arm/disarm: param1 must be 0 or 1, got {p1}")
             force = p2 == _FORCE_MAGIC
             if p1 == 1.0:
-                return self._outcome(msg, nav.arm(now_us, state, force=force), sender)
-            return self._outcome(msg, nav.disarm(now_us, force=force), sender)
+                return self._outcome(msg, nav.commander.arm(now_us, state, force=force), sender)
+            return self._outcome(msg, nav.commander.disarm(now_us, force=force), sender)
         if cmd == m2.MAV_CMD_DO_SET_MODE:
             if not (math.isfinite(p2) and math.isfinite(p1)):
                 return self._refuse(msg, sender, "Set mode: base mode and main mode must be numbers")
@@ -293,7 +294,7 @@ class VehicleService:
             if p1 >= 0.5:
                 if not nav.armed:
                     return self._refuse(msg, sender, "Flight termination denied: not armed")
-                return self._outcome(msg, nav.disarm(now_us, force=True), sender)
+                return self._outcome(msg, nav.commander.disarm(now_us, force=True), sender)
             return [self._ack(msg, m2.MAV_RESULT_ACCEPTED, sender)]
         if cmd == m2.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN:
             if nav.armed:
@@ -397,7 +398,7 @@ class VehicleService:
                 return self._refuse(
                     msg, sender, "Set home: no position estimate", m2.MAV_RESULT_TEMPORARILY_REJECTED
                 )
-            return self._outcome(msg, self._nav.set_home(state.pos_enu_m), sender)
+            return self._outcome(msg, self._nav.commander.set_home(state.pos_enu_m), sender)
         if msg.get_type() == "COMMAND_INT":
             lat, lon, alt, frame = msg.x / 1e7, msg.y / 1e7, msg.z, msg.frame
         else:
@@ -407,7 +408,7 @@ class VehicleService:
         )
         if isinstance(found, str):
             return self._refuse(msg, sender, f"Set home: {found}")
-        return self._outcome(msg, self._nav.set_home(found), sender)
+        return self._outcome(msg, self._nav.commander.set_home(found), sender)
 
     def _set_interval(
         self, msg: MAVLinkMessage, sender: Address, now_us: int, msg_id: float, interval: float

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 from autopilot.messages import VehicleState
 from autopilot.nav.mission import Command, MissionItem, MissionState, MissionStore, MissionType
-from autopilot.nav.navigator import (
+from autopilot.nav.types import (
     ACCEPTED,
     Home,
     MissionGoto,

@@ -1,0 +1,188 @@
+"""The commander: arming, home, the landed state and the automatic disarms (pure, clock-injected).
+
+As PX4 splits ``commander`` from ``navigator``, this unit owns whether the vehicle may fly and is
+flying; the navigator (:mod:`autopilot.nav.navigator`) owns what it flies. Each position-loop period
+the navigator asks :meth:`Commander.update` first, which answers with a :class:`Readiness`:
+
+* ``DISARMED`` — disarmed, no estimate yet, or just disarmed (touchdown while landing, PX4's
+  ``COM_DISARM_LAND``; or no takeoff within ``COM_DISARM_PRFLT`` of arming): rotors stopped;
+* ``IDLE`` — armed on the ground and not taking off: rotors at idle;
+* ``FLYING`` — the navigator's mode flies.
+
+Home is provisional (where the first estimate is) until arming sets it where the vehicle arms, unless
+DO_SET_HOME set it explicitly. The landed state follows the land detector and the modes: TAKEOFF
+after a takeoff command, IN_AIR once 0.5 m up (or at once in OFFBOARD and AUTO.MISSION, which fly
+from the ground on their own setpoints), LANDING while a landing runs.
+
+The failsafe state machine belongs here: its conditions (link loss, position loss, geofence,
+battery) are the commander's to watch, and its action, like the disarms above, overrides what the
+navigator's mode would fly (PX4's ``commander/failsafe``).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from typing import Protocol
+
+from autopilot.messages import VehicleState
+from autopilot.nav.land_detector import LandDetector
+from autopilot.nav.types import ACCEPTED, Events, FlightMode, Home, LandedState, Outcome, Result
+from autopilot.params import ParamStore
+from autopilot.rotation import Vec3, quat_to_euler
+
+_TAKEN_OFF_M = 0.5  # height above home at which a takeoff counts as airborne
+
+
+class Readiness(enum.Enum):
+    """What the commander allows this period."""
+
+    DISARMED = "disarmed"
+    IDLE = "idle"
+    FLYING = "flying"
+
+
+class ArmingListener(Protocol):
+    """The navigator's part in arming: its mode's own checks, and its reaction to arm and disarm."""
+
+    def arming_refusal(self) -> Outcome | None:
+        """Why the current mode cannot be armed in, or None."""
+
+    def on_armed(self, state: VehicleState) -> None:
+        """The vehicle armed at ``state``."""
+
+    def on_disarmed(self) -> None:
+        """The vehicle disarmed."""
+
+
+def yaw_of(state: VehicleState) -> float:
+    """ENU yaw of ``state`` [rad]."""
+    return quat_to_euler(state.q_enu_flu)[2]
+
+
+class Commander:
+    """Arming state, home, landed state and the automatic disarms of one vehicle.
+
+    Args:
+        params: the parameter table (``COM_DISARM_PRFLT`` and the land detector's).
+        events: where events (armed, disarmed, …) are recorded.
+    """
+
+    def __init__(self, params: ParamStore, events: Events) -> None:
+        self._params = params
+        self._events = events
+        self._listener: ArmingListener | None = None
+        self.armed = False
+        self.home: Home | None = None
+        self.landed = LandedState.ON_GROUND
+        self._detector = LandDetector(params)
+        self._armed_at_us = 0
+        self._home_from_arming = False  # home is where the vehicle armed (or was set), not provisional
+        self._home_set_explicitly = False
+
+    def bind(self, listener: ArmingListener) -> None:
+        """The navigator that arming and disarming concern."""
+        self._listener = listener
+
+    def reset(self) -> None:
+        """Back to the state after construction (PREFLIGHT_REBOOT); the listener stays bound."""
+        listener = self._listener
+        self.__init__(self._params, self._events)  # type: ignore[misc]
+        self._listener = listener
+
+    @property
+    def in_air(self) -> bool:
+        """Flying (not on the ground)."""
+        return self.landed not in (LandedState.ON_GROUND, LandedState.UNDEFINED)
+
+    def home_z(self) -> float:
+        """Home height [m, ENU] (0 without a home)."""
+        return self.home.pos_enu_m[2] if self.home is not None else 0.0
+
+    # --- commands --------------------------------------------------------------------------------
+
+    def arm(self, now_us: int, state: VehicleState | None, *, force: bool = False) -> Outcome:
+        """Arm (pre-arm checks unless forced: a valid estimate; the mode's own checks always)."""
+        if self.armed:
+            return ACCEPTED
+        if state is None and not force:
+            return Outcome(Result.DENIED, "Arming denied: no position estimate yet")
+        refusal = self._listener.arming_refusal() if self._listener is not None else None
+        if refusal is not None:
+            return refusal
+        self.armed = True
+        self._armed_at_us = now_us
+        self.landed = LandedState.ON_GROUND
+        if state is not None:
+            if not self._home_set_explicitly:
+                self.home = Home(state.pos_enu_m, yaw_of(state))
+            self._home_from_arming = True
+            if self._listener is not None:
+                self._listener.on_armed(state)
+        self._detector.reset(now_us)
+        self._events.add("Armed")
+        return ACCEPTED
+
+    def disarm(self, now_us: int, *, force: bool = False) -> Outcome:  # noqa: ARG002 - command signature
+        """Disarm; refused in the air unless forced (a forced disarm is a kill)."""
+        if not self.armed:
+            return ACCEPTED
+        if self.in_air and not force:
+            return Outcome(Result.DENIED, "Disarming denied: vehicle is flying (use force to kill)")
+        self._disarm("Disarmed" if not self.in_air else "Killed in the air")
+        return ACCEPTED
+
+    def _disarm(self, text: str) -> None:
+        self.armed = False
+        self.landed = LandedState.ON_GROUND
+        if self._listener is not None:
+            self._listener.on_disarmed()
+        self._events.add(text)
+
+    def set_home(self, pos_enu_m: Vec3) -> Outcome:
+        """DO_SET_HOME (the heading of the previous home is kept)."""
+        if not all(math.isfinite(c) for c in pos_enu_m):
+            return Outcome(Result.DENIED, "Home not finite")
+        yaw = self.home.yaw_rad if self.home is not None else 0.0
+        self.home = Home(pos_enu_m, yaw)
+        self._home_set_explicitly = True
+        self._home_from_arming = True
+        return ACCEPTED
+
+    # --- each position-loop period ---------------------------------------------------------------
+
+    def update(
+        self, now_us: int, state: VehicleState | None, mode: FlightMode, thrust_fraction: float
+    ) -> Readiness:
+        """Home, landed state and the automatic disarms for this period.
+
+        Args:
+            now_us: time [µs].
+            state: current estimate, or None if there is none.
+            mode: the navigator's current mode (some modes fly from the ground).
+            thrust_fraction: last commanded collective thrust over hover thrust (land detector).
+        """
+        if not self.armed and state is not None and (self.home is None or not self._home_from_arming):
+            # a provisional home as soon as there is an estimate (PX4 sets home at the first good fix);
+            # arming replaces it with the arming position
+            self.home = Home(state.pos_enu_m, yaw_of(state))
+        if not self.armed or state is None:
+            return Readiness.DISARMED
+        height = state.pos_enu_m[2] - self.home_z()
+        landed_now = bool(self._detector.update(now_us, state.vel_enu_m_s, thrust_fraction, alt_agl_m=height))
+        if mode is FlightMode.AUTO_TAKEOFF and height > _TAKEN_OFF_M and self.landed is LandedState.TAKEOFF:
+            self.landed = LandedState.IN_AIR
+        if self.landed is LandedState.ON_GROUND and mode in (FlightMode.OFFBOARD, FlightMode.AUTO_MISSION):
+            self.landed = LandedState.IN_AIR  # these modes fly from the ground on their own setpoints
+        if self.landed is LandedState.LANDING and landed_now:
+            self._disarm("Landed")
+            return Readiness.DISARMED
+        if self.landed is LandedState.ON_GROUND:
+            limit_s = self._params.get("COM_DISARM_PRFLT")
+            if limit_s > 0.0 and now_us - self._armed_at_us > limit_s * 1e6:
+                self._disarm("Disarmed: no takeoff")
+                return Readiness.DISARMED
+            return Readiness.IDLE
+        if self.landed is LandedState.TAKEOFF and mode is not FlightMode.AUTO_TAKEOFF:
+            self.landed = LandedState.IN_AIR
+        return Readiness.FLYING
