@@ -114,6 +114,12 @@ def quat_to_euler(q: Quat) -> Vec3:
     return (math.atan2(r32, r33), -math.asin(r31), math.atan2(r21, r11))
 
 
+def quat_yaw(q: Quat) -> float:
+    """The yaw ``ψ`` [rad] of :func:`quat_to_euler` alone."""
+    w, x, y, z = q
+    return math.atan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z))
+
+
 def quat_multiply(a: Quat, b: Quat) -> Quat:
     """Hamilton product ``a ⊗ b``."""
     aw, ax, ay, az = a

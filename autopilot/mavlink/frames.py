@@ -9,7 +9,10 @@ output order. Every conversion here has a round-trip test; nothing outside ``aut
 * vectors in the body frame: ``v_frd = (v_flu.x, −v_flu.y, −v_flu.z)`` (also an involution);
 * attitude: ``R_ned_frd = T · R_enu_flu · D`` with ``T`` the ENU↔NED permutation and ``D = diag(1, −1, −1)``;
   as quaternions ``q_ned_frd = q_T ⊗ q_enu_flu ⊗ q_D``, ``q_T = (0, √½, √½, 0)``, ``q_D = (0, 1, 0, 0)``;
-* Euler angles: ``(φ, θ, ψ)_ned = (φ, −θ, π/2 − ψ)_enu``; compass heading ``= degrees(π/2 − ψ_enu) mod 360``.
+* Euler angles: ``(φ, θ, ψ)_ned = (φ, −θ, π/2 − ψ)_enu``; compass heading ``= degrees(π/2 − ψ_enu) mod 360``;
+  yaw rates change sign (clockwise positive in NED);
+* the heading frame (forward, right, down, rotated by the yaw only: MAVLink's ``MAV_FRAME_BODY_NED`` as
+  MAVSDK uses it) → NED by the rotation about down by the NED yaw.
 """
 
 from __future__ import annotations
@@ -76,6 +79,23 @@ def yaw_enu_to_ned(yaw_enu_rad: float) -> float:
 def yaw_ned_to_enu(yaw_ned_rad: float) -> float:
     """NED yaw → ENU yaw in (−π, π]."""
     return wrap_pi(math.pi / 2.0 - yaw_ned_rad)
+
+
+def yaw_rate_ned_to_enu(yaw_rate_ned_rad_s: float) -> float:
+    """NED yaw rate (clockwise seen from above positive) → ENU yaw rate (counter-clockwise positive);
+    the same map takes ENU back to NED."""
+    return -yaw_rate_ned_rad_s
+
+
+yaw_rate_enu_to_ned = yaw_rate_ned_to_enu
+
+
+def heading_frd_to_ned(v_frd: Vec3, yaw_enu_rad: float) -> Vec3:
+    """A vector in the heading frame (forward, right, down: the body frame without roll and pitch,
+    MAV_FRAME_BODY_NED's meaning for MAVSDK's ``set_velocity_body``) → NED, for heading ``yaw_enu_rad``."""
+    yaw_ned = math.pi / 2.0 - yaw_enu_rad
+    c, s = math.cos(yaw_ned), math.sin(yaw_ned)
+    return (c * v_frd[0] - s * v_frd[1], s * v_frd[0] + c * v_frd[1], v_frd[2])
 
 
 def heading_deg(yaw_enu_rad: float) -> float:

@@ -29,7 +29,7 @@ from autopilot.messages import VehicleState
 from autopilot.nav.land_detector import LandDetector
 from autopilot.nav.types import ACCEPTED, Events, FlightMode, Home, LandedState, Outcome, Result
 from autopilot.params import ParamStore
-from autopilot.rotation import Vec3, quat_to_euler
+from autopilot.rotation import Vec3, quat_yaw
 
 _TAKEN_OFF_M = 0.5  # height above home at which a takeoff counts as airborne
 
@@ -57,7 +57,7 @@ class ArmingListener(Protocol):
 
 def yaw_of(state: VehicleState) -> float:
     """ENU yaw of ``state`` [rad]."""
-    return quat_to_euler(state.q_enu_flu)[2]
+    return quat_yaw(state.q_enu_flu)
 
 
 class Commander:
