@@ -1,275 +1,39 @@
-"""The one parameter table: every gain, limit and rate is declared here exactly once.
+"""The parameter store over the one table of :mod:`autopilot.param_table`: validation on every write,
+persistence to a parameter file, and the generated reference (``docs/parameters.md``).
 
-Each :class:`ParamDef` carries name, type, default, range, unit and description; validation, the
-MAVLink parameter protocol, persistence and the generated docs all read :data:`PARAMS`. Names follow
-PX4 where PX4 has a parameter of the same meaning (``MPC_TILTMAX_AIR``, ``MPC_XY_VEL_MAX`` …); laws
-that PX4 does not have (the seed's position PID and attitude PD) get their own prefixes so a PX4 name
-never carries a different meaning here.
-
-Units are for people (deg, Hz); the laws take SI, converted once in ``autopilot.control.gains``.
+The declarations (:class:`ParamDef`, :data:`PARAMS`) live in :mod:`autopilot.param_table`; they are
+re-exported here because the store, the MAVLink parameter service and the tests name them together.
 """
 
 from __future__ import annotations
 
-import enum
+import contextlib
 import math
+import os
+import re
+import tempfile
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass
+from pathlib import Path
 
+from autopilot.param_table import PARAMS, PARAMS_BY_NAME, ParamDef, ParamType
 
-class ParamType(enum.Enum):
-    """Storage type on the wire (MAVLink MAV_PARAM_TYPE_REAL32 / INT32)."""
-
-    FLOAT = "float"
-    INT = "int"
-
-
-@dataclass(frozen=True, slots=True)
-class ParamDef:
-    """Declaration of one parameter.
-
-    Attributes:
-        name: MAVLink name, at most 16 characters, upper snake case.
-        type: float or int.
-        default: value at first boot.
-        min: smallest accepted value (inclusive).
-        max: largest accepted value (inclusive).
-        unit: display unit ("" when dimensionless).
-        description: physical meaning, one sentence.
-        group: documentation group.
-    """
-
-    name: str
-    type: ParamType
-    default: float
-    min: float
-    max: float
-    unit: str
-    description: str
-    group: str
-
-
-def _f(name: str, default: float, lo: float, hi: float, unit: str, group: str, description: str) -> ParamDef:
-    return ParamDef(name, ParamType.FLOAT, default, lo, hi, unit, description, group)
-
-
-def _i(name: str, default: int, lo: int, hi: int, unit: str, group: str, description: str) -> ParamDef:
-    return ParamDef(name, ParamType.INT, float(default), float(lo), float(hi), unit, description, group)
-
-
-_POS = "Position control (seed eq. 21-22)"
-_TILT = "Tilt and thrust (seed eq. 27-28)"
-_ATT = "Attitude control (seed eq. 29-31)"
-_GEO = "Geometric attitude control (Lee et al. 2010)"
-_CA = "Control allocation (seed eq. 32-37, step 22)"
-_LOOP = "Loop rates"
-_NAV = "Navigation (PX4 names and meanings)"
-_SYS = "System"
-
-PARAMS: tuple[ParamDef, ...] = (
-    # --- position PID, one gain per world axis (ENU x East, y North, z Up) -----------------------
-    _f("PC_X_P", 1.2, 0.0, 20.0, "1/s^2", _POS, "Position gain k_p on the east axis: m/s^2 per m of error."),
-    _f("PC_Y_P", 1.2, 0.0, 20.0, "1/s^2", _POS, "Position gain k_p on the north axis."),
-    _f("PC_Z_P", 2.5, 0.0, 20.0, "1/s^2", _POS, "Position gain k_p on the up axis."),
-    _f("PC_X_D", 2.2, 0.0, 20.0, "1/s", _POS, "Velocity gain k_d on the east axis: m/s^2 per m/s of error."),
-    _f("PC_Y_D", 2.2, 0.0, 20.0, "1/s", _POS, "Velocity gain k_d on the north axis."),
-    _f("PC_Z_D", 3.2, 0.0, 20.0, "1/s", _POS, "Velocity gain k_d on the up axis."),
-    _f("PC_X_I", 0.05, 0.0, 5.0, "1/s^3", _POS, "Integral gain k_i on the east axis."),
-    _f("PC_Y_I", 0.05, 0.0, 5.0, "1/s^3", _POS, "Integral gain k_i on the north axis."),
-    _f(
-        "PC_Z_I",
-        0.4,
-        0.0,
-        5.0,
-        "1/s^3",
-        _POS,
-        "Integral gain k_i on the up axis (absorbs mass and kf errors).",
-    ),
-    _f(
-        "PC_I_BAND",
-        0.5,
-        0.0,
-        100.0,
-        "m",
-        _POS,
-        "Integrators accumulate only while that axis' position error is within this band (no step windup).",
-    ),
-    _f(
-        "PC_XY_I_LIM",
-        2.0,
-        0.0,
-        10.0,
-        "m/s^2",
-        _POS,
-        "Largest horizontal acceleration the integrators may add.",
-    ),
-    _f("PC_Z_I_LIM", 4.0, 0.0, 10.0, "m/s^2", _POS, "Largest vertical acceleration the integrator may add."),
-    _f(
-        "MPC_XY_VEL_MAX",
-        12.0,
-        0.5,
-        20.0,
-        "m/s",
-        _POS,
-        "Horizontal speed the position term may ask for: k_p e is limited to k_d v_max.",
-    ),
-    _f("MPC_Z_VEL_MAX_UP", 3.0, 0.5, 8.0, "m/s", _POS, "Climb speed the position term may ask for."),
-    _f("MPC_Z_VEL_MAX_DN", 1.5, 0.5, 4.0, "m/s", _POS, "Descent speed the position term may ask for."),
-    _f("MPC_ACC_UP_MAX", 4.0, 1.0, 15.0, "m/s^2", _POS, "Largest commanded upward acceleration."),
-    _f(
-        "MPC_ACC_DOWN_MAX",
-        3.0,
-        1.0,
-        9.0,
-        "m/s^2",
-        _POS,
-        "Largest commanded downward acceleration (keeps the specific thrust z''_c + g positive).",
-    ),
-    # --- tilt and thrust ---------------------------------------------------------------------------
-    _f("MPC_TILTMAX_AIR", 35.0, 5.0, 70.0, "deg", _TILT, "Largest tilt of the body z axis from vertical."),
-    _i("MPC_TILT_COMP", 1, 0, 1, "", _TILT, "1: divide total thrust by cos(roll)cos(pitch) (seed step 13)."),
-    # --- attitude PD, output angular acceleration ----------------------------------------------------
-    _f(
-        "ATT_ROLL_P",
-        120.0,
-        0.0,
-        1000.0,
-        "1/s^2",
-        _ATT,
-        "Roll gain: rad/s^2 of angular acceleration per rad of error.",
-    ),
-    _f("ATT_PITCH_P", 120.0, 0.0, 1000.0, "1/s^2", _ATT, "Pitch gain: rad/s^2 per rad of error."),
-    _f("ATT_YAW_P", 16.0, 0.0, 400.0, "1/s^2", _ATT, "Yaw gain: rad/s^2 per rad of (wrapped) error."),
-    _f("ATT_ROLL_D", 18.0, 0.0, 100.0, "1/s", _ATT, "Roll-rate damping: rad/s^2 per rad/s of rate error."),
-    _f("ATT_PITCH_D", 18.0, 0.0, 100.0, "1/s", _ATT, "Pitch-rate damping: rad/s^2 per rad/s of rate error."),
-    _f("ATT_YAW_D", 7.0, 0.0, 100.0, "1/s", _ATT, "Yaw-rate damping: rad/s^2 per rad/s of rate error."),
-    _f(
-        "MC_YAWRATE_MAX",
-        90.0,
-        5.0,
-        720.0,
-        "deg/s",
-        _ATT,
-        "Largest yaw rate the yaw angle error may ask for: k_p e_psi is limited to k_d * this rate.",
-    ),
-    _i("ATT_GYRO_FF", 1, 0, 1, "", _ATT, "1: add the gyroscopic term w x I w to the torque (seed step 15)."),
-    _i(
-        "ATT_LAW",
-        0,
-        0,
-        1,
-        "",
-        _ATT,
-        "Attitude law: 0 Euler PD (seed eq. 29), 1 geometric SO(3) (Lee et al.).",
-    ),
-    # --- geometric SO(3) law ------------------------------------------------------------------------
-    _f(
-        "GEO_KR_RP",
-        120.0,
-        0.0,
-        1000.0,
-        "1/s^2",
-        _GEO,
-        "Rotation-error gain k_R on roll and pitch (per unit inertia).",
-    ),
-    _f("GEO_KR_Y", 16.0, 0.0, 400.0, "1/s^2", _GEO, "Rotation-error gain k_R on yaw (per unit inertia)."),
-    _f("GEO_KW_RP", 18.0, 0.0, 100.0, "1/s", _GEO, "Angular-velocity-error gain k_Omega on roll and pitch."),
-    _f("GEO_KW_Y", 7.0, 0.0, 100.0, "1/s", _GEO, "Angular-velocity-error gain k_Omega on yaw."),
-    # --- allocation ----------------------------------------------------------------------------------
-    _i(
-        "CA_PRIORITY",
-        1,
-        0,
-        1,
-        "",
-        _CA,
-        "Saturation handling: 1 channel priority (roll/pitch, then yaw, then thrust; seed step 22), "
-        "0 clip each motor.",
-    ),
-    # --- navigation: PX4 names, PX4 meanings (clients such as MAVSDK and QGC read and write these) -----
-    _f("MIS_TAKEOFF_ALT", 2.5, 0.5, 100.0, "m", _NAV, "Altitude above home that AUTO.TAKEOFF climbs to."),
-    _f("RTL_RETURN_ALT", 30.0, 2.0, 150.0, "m", _NAV, "Altitude above home at which AUTO.RTL flies back."),
-    _f("MPC_XY_CRUISE", 5.0, 0.5, 20.0, "m/s", _NAV, "Horizontal cruise speed in the AUTO modes."),
-    _f("MPC_Z_V_AUTO_UP", 3.0, 0.5, 8.0, "m/s", _NAV, "Climb speed in the AUTO modes."),
-    _f("MPC_Z_V_AUTO_DN", 1.5, 0.5, 4.0, "m/s", _NAV, "Descent speed in the AUTO modes."),
-    _f("MPC_LAND_SPEED", 0.7, 0.2, 2.0, "m/s", _NAV, "Descent speed of the final landing phase."),
-    _f(
-        "MPC_ACC_HOR",
-        3.0,
-        0.5,
-        10.0,
-        "m/s^2",
-        _NAV,
-        "Horizontal acceleration limit of the setpoint smoother.",
-    ),
-    _f("MPC_ACC_VERT", 2.0, 0.5, 8.0, "m/s^2", _NAV, "Vertical acceleration limit of the setpoint smoother."),
-    _f("MPC_JERK_AUTO", 4.0, 1.0, 80.0, "m/s^3", _NAV, "Jerk limit of the setpoint smoother."),
-    _f("MPC_YAWRAUTO_MAX", 45.0, 5.0, 360.0, "deg/s", _NAV, "Yaw rate limit of the setpoint smoother."),
-    _f("NAV_ACC_RAD", 2.0, 0.05, 200.0, "m", _NAV, "Horizontal acceptance radius of a waypoint."),
-    _f("NAV_MC_ALT_RAD", 0.8, 0.05, 200.0, "m", _NAV, "Vertical acceptance radius of a waypoint."),
-    _f(
-        "LNDMC_Z_VEL_MAX",
-        0.25,
-        0.05,
-        2.0,
-        "m/s",
-        _NAV,
-        "Land detector: vertical speed below which the vehicle may be landed.",
-    ),
-    _f("COM_OF_LOSS_T", 1.0, 0.2, 60.0, "s", _NAV, "Offboard setpoints older than this count as lost."),
-    _f(
-        "COM_DISARM_PRFLT",
-        10.0,
-        -1.0,
-        300.0,
-        "s",
-        _NAV,
-        "Armed on the ground without taking off for this long: auto-disarm (0 or less: never).",
-    ),
-    # --- system ---------------------------------------------------------------------------------------
-    _i("MAV_SYS_ID", 1, 1, 250, "", _SYS, "MAVLink system id (instance N uses 1+N unless set)."),
-    _i("SYS_AUTOSTART", 4001, 0, 9999999, "", _SYS, "Airframe id, as PX4 numbers them (4001: generic quad)."),
-    # --- loop rates -----------------------------------------------------------------------------------
-    _i("LOOP_ATT_HZ", 250, 100, 1000, "Hz", _LOOP, "Rate of the attitude loop, mixer and actuator output."),
-    _i("LOOP_POS_HZ", 50, 10, 250, "Hz", _LOOP, "Rate of the position loop."),
-    _i(
-        "LOOP_SPIN_US",
-        300,
-        0,
-        10000,
-        "us",
-        _LOOP,
-        "Wall-clock mode: wake at least this long before each tick and wait the rest actively (0: never).",
-    ),
-    _i(
-        "LOOP_SPIN_MAX_US",
-        4000,
-        0,
-        10000,
-        "us",
-        _LOOP,
-        "Wall-clock mode: the early wake-up may grow to this (at most one period) to cover the timer "
-        "delays seen (at most LOOP_SPIN_US: fixed).",
-    ),
-)
-
-PARAMS_BY_NAME: Mapping[str, ParamDef] = {p.name: p for p in PARAMS}
+__all__ = [
+    "PARAMS",
+    "PARAMS_BY_NAME",
+    "ParamDef",
+    "ParamError",
+    "ParamStore",
+    "ParamType",
+    "format_params",
+    "load_params",
+    "markdown_table",
+    "parse_params",
+    "save_params",
+]
 
 
 class ParamError(ValueError):
     """A parameter name is unknown or a value is outside its declared range."""
-
-
-def _check_table() -> None:
-    names = [p.name for p in PARAMS]
-    if len(set(names)) != len(names):
-        raise RuntimeError("duplicate parameter name in PARAMS")
-    for p in PARAMS:
-        if len(p.name) > 16 or not p.min <= p.default <= p.max:
-            raise RuntimeError(f"bad parameter declaration {p.name}")
-
-
-_check_table()
 
 
 class ParamStore:
@@ -346,13 +110,6 @@ class ParamStore:
 #   changed parameters): a parameter left alone follows the default of the software that runs. Floats
 #   are written with ``repr`` (shortest text that reads back to the same double), so a save/load round
 #   trip is exact.
-#
-# These imports sit here rather than at the top because this section is appended to the table module.
-import contextlib  # noqa: E402
-import os  # noqa: E402
-import re  # noqa: E402
-import tempfile  # noqa: E402
-from pathlib import Path  # noqa: E402
 
 _DIGITS = r"[0-9](?:_?[0-9])*"
 _NUMBER_RE = re.compile(rf"[+-]?(?:0|[1-9](?:_?[0-9])*)(?:\.{_DIGITS})?(?:[eE][+-]?{_DIGITS})?", re.ASCII)
