@@ -426,10 +426,10 @@ def test_mag_baro_and_gps_noise_sigmas(rest: PlantState) -> None:
 
 def test_block_draws_give_the_same_stream_as_single_draws() -> None:
     """The sensors' buffered normal draws reproduce numpy's one-call-per-sample stream exactly."""
-    from sitl.sensors import _Normals  # noqa: PLC0415 - private helper under test
+    from sitl.sensor_kernels import Normals  # noqa: PLC0415 - the helper under test
 
     single = np.random.default_rng(11)
-    buffered = _Normals(np.random.default_rng(11), 50)
+    buffered = Normals(np.random.default_rng(11), 50)
     for k in (12, 3, 2, 6, 12, 49, 51, 1):
         assert buffered.take(k) == single.standard_normal(k).tolist()
 
