@@ -1,8 +1,9 @@
 """State estimation: attitude MEKF + loosely coupled position/velocity Kalman filter, on filterpy.
 
 * :mod:`~autopilot.estimation.attitude`: multiplicative EKF (error state in a filterpy
-  ``KalmanFilter``) for ``q_enu_flu`` and gyro bias; gyro propagation, gravity-direction,
-  magnetic-heading and GPS-velocity tilt-aiding updates.
+  ``KalmanFilter``) for ``q_enu_flu`` and gyro bias; gravity-direction, magnetic-heading and
+  GPS-velocity tilt-aiding updates, on the state and gyro propagation of
+  :mod:`~autopilot.estimation.attitude_core`.
 * :mod:`~autopilot.estimation.position`: linear filterpy ``KalmanFilter`` for position and velocity
   (ENU), accelerometer bias along body z and baro offset; GPS position/velocity and baro updates.
 * :mod:`~autopilot.estimation.estimator`: :class:`Estimator`, the sensor-callback front end.
