@@ -6,7 +6,8 @@
   :mod:`~autopilot.estimation.attitude_core`.
 * :mod:`~autopilot.estimation.position`: linear filterpy ``KalmanFilter`` for position and velocity
   (ENU), accelerometer bias along body z and baro offset; GPS position/velocity and baro updates.
-* :mod:`~autopilot.estimation.estimator`: :class:`Estimator`, the sensor-callback front end.
+* :mod:`~autopilot.estimation.estimator`: :class:`Estimator`, the sensor-callback front end, on
+  :mod:`~autopilot.estimation.fusion` (the gated measurement updates and their re-alignments).
 * :mod:`~autopilot.estimation.config`: :class:`EstimatorConfig`, every tuning constant.
 
 Pure: no I/O, no clock, no asyncio; time is the samples' ``timestamp_us``. The default tuning is

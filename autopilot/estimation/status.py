@@ -100,3 +100,45 @@ class EstimatorStatus:
     mag_invalid: int = 0
     baro_invalid: int = 0
     gps_invalid: int = 0
+
+
+@dataclass(slots=True)
+class StatusBook:
+    """Mutable record of innovations and counters; ``Estimator.status`` freezes it into an
+    :class:`EstimatorStatus`."""
+
+    accel_innovation_flu: Vec3 = ZERO3
+    mag_innovation_rad: float = 0.0
+    tilt_aid_innovation_enu_m_s2: Vec3 = ZERO3
+    gps_pos_innovation_enu_m: Vec3 = ZERO3
+    gps_vel_innovation_enu_m_s: Vec3 = ZERO3
+    baro_innovation_m: float = 0.0
+    accel_test_ratio: float = 0.0
+    mag_test_ratio: float = 0.0
+    tilt_aid_test_ratio: float = 0.0
+    gps_pos_test_ratio: float = 0.0
+    gps_vel_test_ratio: float = 0.0
+    baro_test_ratio: float = 0.0
+    accel_fused: int = 0
+    mag_fused: int = 0
+    tilt_aid_fused: int = 0
+    gps_fused: int = 0
+    baro_fused: int = 0
+    accel_rejected: int = 0
+    mag_rejected: int = 0
+    tilt_aid_rejected: int = 0
+    gps_pos_rejected: int = 0
+    gps_vel_rejected: int = 0
+    baro_rejected: int = 0
+    accel_skipped_manoeuvre: int = 0
+    mag_skipped_disturbed: int = 0
+    gps_no_fix: int = 0
+    gps_stale: int = 0
+    accel_resets: int = 0
+    tilt_aid_resets: int = 0
+    mag_resets: int = 0
+    gps_resets: int = 0
+    imu_invalid: int = 0
+    mag_invalid: int = 0
+    baro_invalid: int = 0
+    gps_invalid: int = 0
