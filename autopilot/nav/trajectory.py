@@ -10,39 +10,13 @@ The idea is PX4's jerk-limited auto-mode trajectory (``PositionSmoothing`` / ``V
 ``flight_mode_manager``): a time-optimal-ish "S-curve" with piecewise-constant jerk. The code here is
 our own and works differently in its details:
 
-**One axis** (state: distance to go ``e`` [m], velocity ``v`` [m/s], acceleration ``a`` [m/s²]; limits
-``V``, ``A``, ``J``). Two closed-form building blocks:
-
-* the *velocity law* ``(v, a) → (v_T, 0)``: the time-optimal jerk-limited change of velocity, three
-  phases (jerk ``±J`` until the acceleration reaches its peak ``a_p ≤ A``, hold, jerk ``∓J`` back to
-  zero acceleration exactly when ``v = v_T``); its direction is decided by the velocity reached if the
-  acceleration were ramped to zero now, ``v + a|a|/2J``;
-* the *stop peak* ``D(v, a)``: how far forward the velocity law towards ``v_T = 0`` (the hardest
-  braking) still carries the vehicle.
-
-Each period the axis first tries the velocity law towards ``+V`` (accelerate or cruise) for one period
-``dt`` and keeps it if, from where it would end up, braking still stops at or before the target. If
-not, it brakes now when already on the braking boundary (or when the target can no longer be reached
-without overshoot, e.g. just after the target jumped backwards), and otherwise finds by regula falsi
-the instant ``τ ∈ (0, dt)`` at which braking must begin, accelerating until ``τ`` and braking after.
-The states are advanced *exactly* along these piecewise-cubic segments (no Euler integration), so
-``|v| ≤ V``, ``|a| ≤ A`` and the average jerk of every period ``≤ J`` hold to rounding, and the
-braking ends on the target. From rest this reproduces the time-optimal rest-to-rest S-curve (a ramp,
-hold, ramp to cruise, cruise, and the mirror image down to zero).
-
-**Horizontal** motion runs in a frame anchored, whenever the target changes (and whenever the
-trajectory is at rest), on the unit vector ``u`` from the smoother's position towards the target:
-an along-track axis (the position law above, towards the target) and a cross-track axis (the same
-law, towards the line through the target along ``u``). From rest, or moving along ``u``, the
-cross-track axis has nothing to do, the motion is a straight line and it gets the full limits as
-*vector* norms (not ``√2`` times them as with independent x and y axes). After a sideways target
-change the limits are shared: cross-track gets a fraction ``s`` of speed, acceleration and jerk and
-along-track ``√(1 − s²)``, so the vector norms still hold exactly. ``s`` is at least what the
-cross-track state needs (:func:`_share`), up to ``1/√2`` while cross-track motion remains (so it ends
-in finite time), only shrinks otherwise, and only grows if the along-track braking still stops short
-of the target. A re-anchoring that no split can accommodate is refused; the old frame still converges
-on the target. **Vertical** motion is an independent axis with the climb and descent speeds as its two
-velocity limits. **Yaw** turns the short way, wrapped to (−π, π], at most ``MPC_YAWRAUTO_MAX``.
+**One axis** (:mod:`~autopilot.nav.jerk_axis`): a closed-form velocity law and stop distance; each
+period the axis accelerates, cruises or brakes, advanced exactly along piecewise-cubic segments, so
+the speed, acceleration and jerk limits hold to rounding and the braking ends on the target.
+**Horizontal** motion (:mod:`~autopilot.nav.track_frame`) runs in an along-track / cross-track frame
+anchored on the direction to the target, the two axes sharing the horizontal vector limits.
+**Vertical** motion is an independent axis with the climb and descent speeds as its two velocity
+limits. **Yaw** turns the short way, wrapped to (−π, π], at most ``MPC_YAWRAUTO_MAX``.
 
 **Velocity targets** (:meth:`SetpointSmoother.update_velocity`) use the velocity law alone, along and
 across the direction of the required velocity change, with the same sharing of the limits.
@@ -57,208 +31,15 @@ import math
 from dataclasses import dataclass
 
 from autopilot.messages import TrajectorySetpoint
+from autopilot.nav.jerk_axis import advance_profile, axis_position_step, velocity_profile
+from autopilot.nav.track_frame import CROSS_EPS, TrackFrame, share
 from autopilot.params import ParamStore
 from autopilot.rotation import Vec3, wrap_pi
 
 _sqrt = math.sqrt
 
-# Slack of the "already on the braking boundary" test [m] (floating-point rounding only).
-_FEASIBLE_TOL_M = 1e-9
-# Regula falsi stops when braking from τ ends this close before the target [m].
-_ROOT_TOL_M = 1e-10
 # Below this distance to the target [m], at rest, the position snaps onto the target exactly.
 _SNAP_M = 1e-6
-# Velocity / acceleration components across the path smaller than this are rounding noise.
-_CROSS_EPS = 1e-9
-# Share of the horizontal limits the cross-track axis may take while it corrects a sideways motion.
-_CROSS_SHARE = math.sqrt(0.5)
-
-
-# --- one axis: closed-form pieces -------------------------------------------------------------------
-
-# (j, t1, t2, t3): jerk j [m/s³] for t1 [s], zero jerk for t2 [s], jerk −j for t3 [s]
-_Profile = tuple[float, float, float, float]
-
-
-def _velocity_profile(v: float, a: float, v_target: float, acc_max: float, jerk_max: float) -> _Profile:
-    """Time-optimal jerk-limited change from ``(v, a)`` to ``(v_target, 0)``.
-
-    Returns ``(j, t1, t2, t3)``: jerk ``j`` (``±jerk_max``) for ``t1`` [s], zero jerk for ``t2`` [s],
-    jerk ``−j`` for ``t3`` [s]; after that the velocity is ``v_target`` and the acceleration zero.
-    Assumes ``|a| ≤ acc_max``.
-    """
-    v_zero = v + a * abs(a) / (2.0 * jerk_max)  # velocity reached if a were ramped to 0 right now
-    if v_target > v_zero or (v_target == v_zero and a > 0.0):
-        s = 1.0
-        dv = v_target - v
-    else:
-        s = -1.0
-        dv = v - v_target
-    ap2 = jerk_max * dv + 0.5 * a * a
-    ap = _sqrt(ap2) if ap2 > 0.0 else 0.0
-    t2 = 0.0
-    if ap > acc_max:
-        ap = acc_max
-        t2 = (dv - (2.0 * acc_max * acc_max - a * a) / (2.0 * jerk_max)) / acc_max
-        t2 = t2 if t2 > 0.0 else 0.0
-    t1 = (ap - s * a) / jerk_max
-    return (s * jerk_max, t1 if t1 > 0.0 else 0.0, t2, ap / jerk_max)
-
-
-def _advance(
-    v: float, a: float, profile: _Profile, v_target: float, duration_s: float
-) -> tuple[float, float, float]:
-    """Follow ``profile`` (from :func:`_velocity_profile`) for ``duration_s``; then hold ``v_target``.
-
-    Returns ``(displacement [m], velocity [m/s], acceleration [m/s²])``, integrated exactly.
-    """
-    j, t1, t2, t3 = profile
-    x = 0.0
-    rem = duration_s
-    if t1 > 0.0:
-        t = t1 if t1 < rem else rem
-        x = t * (v + t * (0.5 * a + t * j / 6.0))
-        v += t * (a + 0.5 * j * t)
-        a += j * t
-        rem -= t
-        if rem <= 0.0:
-            return x, v, a
-    if t2 > 0.0:
-        t = t2 if t2 < rem else rem
-        x += t * (v + 0.5 * a * t)
-        v += a * t
-        rem -= t
-        if rem <= 0.0:
-            return x, v, a
-    if t3 > rem:
-        t = rem
-        x += t * (v + t * (0.5 * a - t * j / 6.0))
-        v += t * (a - 0.5 * j * t)
-        a -= j * t
-        return x, v, a
-    if t3 > 0.0:
-        x += t3 * (v + t3 * (0.5 * a - t3 * j / 6.0))
-        rem -= t3
-    # profile complete: exactly at the target velocity with zero acceleration
-    return x + v_target * rem, v_target, 0.0
-
-
-def _stop_peak(v: float, a: float, acc_max: float, jerk_max: float) -> float:
-    """Largest forward displacement [m] (≥ 0) while braking as hard as allowed from ``(v, a)`` to rest."""
-    prof = _velocity_profile(v, a, 0.0, acc_max, jerk_max)
-    if prof[0] < 0.0:
-        # braking a forward motion: the velocity ends at 0 from above, so the peak is the end point
-        x = _advance(v, a, prof, 0.0, prof[1] + prof[2] + prof[3])[0]
-        return x if x > 0.0 else 0.0
-    if v <= 0.0:
-        return 0.0
-    # v > 0 but the acceleration is so negative that the velocity crosses zero while it is ramped
-    # up (jerk +J): the peak is at that crossing
-    disc = a * a - 2.0 * jerk_max * v
-    tc = (-a - _sqrt(disc if disc > 0.0 else 0.0)) / jerk_max
-    return tc * (v + tc * (0.5 * a + tc * jerk_max / 6.0))
-
-
-def _stop_bound(v: float, a: float, acc_max: float, jerk_max: float) -> float:
-    """A cheap upper bound of :func:`_stop_peak` [m], to skip the exact test far from the target."""
-    ap = a if a > 0.0 else 0.0
-    vp = (v if v > 0.0 else 0.0) + ap * ap / (2.0 * jerk_max)
-    return vp * ((ap + 2.0 * acc_max) / jerk_max + vp / acc_max)
-
-
-def _approach(
-    e: float, v: float, a: float, v_max: float, acc_max: float, jerk_max: float, dt: float
-) -> tuple[float, float, float]:
-    """One period of the position law on one axis with the target ``e ≥ 0`` ahead.
-
-    Returns ``(displacement, velocity, acceleration)`` after ``dt``.
-    """
-    if a == 0.0 and v == v_max:  # cruising
-        prof = (jerk_max, 0.0, 0.0, 0.0)
-        x1, v1, a1 = v * dt, v, 0.0
-    else:
-        prof = _velocity_profile(v, a, v_max, acc_max, jerk_max)
-        x1, v1, a1 = _advance(v, a, prof, v_max, dt)
-    room = e - x1
-    if room >= 0.0:  # (no slack here: a marginal acceleration would only delay the arrival)
-        if (v1 <= 0.0 and a1 <= 0.0) or _stop_bound(v1, a1, acc_max, jerk_max) <= room:
-            return x1, v1, a1
-        peak1 = _stop_peak(v1, a1, acc_max, jerk_max)
-        if peak1 <= room:
-            return x1, v1, a1
-    else:
-        peak1 = _stop_peak(v1, a1, acc_max, jerk_max)
-    # Accelerating for a whole period would overshoot.
-    g_lo = _stop_peak(v, a, acc_max, jerk_max) - e
-    if g_lo >= -_FEASIBLE_TOL_M:
-        # on the braking boundary already (or the target is unreachable without overshoot): brake
-        return _advance(v, a, _velocity_profile(v, a, 0.0, acc_max, jerk_max), 0.0, dt)
-    # Braking must begin inside this period: find τ with g(τ) = x(τ) + D(v(τ), a(τ)) − e = 0.
-    g_hi = x1 + peak1 - e
-    lo, hi = 0.0, dt
-    side = 0
-    for _ in range(60):
-        tau = hi - g_hi * (hi - lo) / (g_hi - g_lo)
-        if not lo < tau < hi:
-            tau = 0.5 * (lo + hi)
-        xt, vt, at = _advance(v, a, prof, v_max, tau)
-        g = xt + _stop_peak(vt, at, acc_max, jerk_max) - e
-        if g > 0.0:
-            hi, g_hi = tau, g
-            if side == 1:
-                g_lo *= 0.5  # Illinois modification: keeps regula falsi superlinear
-            side = 1
-        else:
-            lo, g_lo = tau, g
-            if g >= -_ROOT_TOL_M:
-                break
-            if side == -1:
-                g_hi *= 0.5
-            side = -1
-        if hi - lo < 1e-13:
-            break
-    xt, vt, at = _advance(v, a, prof, v_max, lo)
-    x2, v2, a2 = _advance(vt, at, _velocity_profile(vt, at, 0.0, acc_max, jerk_max), 0.0, dt - lo)
-    return xt + x2, v2, a2
-
-
-def _axis_position_step(
-    e: float, v: float, a: float, v_fwd: float, v_back: float, acc_max: float, jerk_max: float, dt: float
-) -> tuple[float, float, float]:
-    """One period of the position law for a signed distance ``e``; speed limits by direction."""
-    if e < 0.0:
-        x, v1, a1 = _approach(-e, -v, -a, v_back, acc_max, jerk_max, dt)
-        return -x, -v1, -a1
-    return _approach(e, v, a, v_fwd, acc_max, jerk_max, dt)
-
-
-def _share(v: float, a: float, vel_max: float, acc_max: float, jerk_max: float) -> float:
-    """Smallest fraction ``k`` of the limits within which one axis' state ``(v, a)`` is consistent.
-
-    Consistent means ``|a| ≤ k A``, ``|v| ≤ k V`` and ``|v + a|a| / (2 k J)| ≤ k V`` (the velocity reached
-    when the acceleration is ramped to zero with jerk ``k J`` is within the speed limit too), which is
-    what the one-axis laws need to keep all three bounds exactly. The last condition is the pair of
-    quadratics ``V k² ∓ (v k + a|a|/2J) ≥ 0``; taking their larger roots is sufficient, and never above 1
-    for a state that is consistent with the full limits.
-    """
-    k = abs(a) / acc_max
-    kv = abs(v) / vel_max
-    k = kv if kv > k else k
-    if a != 0.0:
-        q = a * abs(a) / (2.0 * jerk_max)
-        vq = 4.0 * vel_max * q
-        disc = v * v + vq
-        if disc > 0.0:
-            r = (v + _sqrt(disc)) / (2.0 * vel_max)
-            k = r if r > k else k
-        disc = v * v - vq
-        if disc > 0.0:
-            r = (_sqrt(disc) - v) / (2.0 * vel_max)
-            k = r if r > k else k
-    return k
-
-
-# --- public API ---------------------------------------------------------------------------------------
 
 
 def _positive(name: str, value: float) -> None:
@@ -312,7 +93,7 @@ def _finite3(v: Vec3) -> bool:
     return s - s == 0.0  # NaN for any NaN or ±Inf component
 
 
-class SetpointSmoother:
+class SetpointSmoother(TrackFrame):
     """Jerk-limited trajectory towards a moving target (see the module docstring for the method).
 
     Call :meth:`reset` with the vehicle's state first (and again whenever control is handed over,
@@ -320,7 +101,7 @@ class SetpointSmoother:
     (velocity target) once per position-loop period.
     """
 
-    __slots__ = ("_a", "_cross_share", "_limits", "_p", "_ready", "_target_xy", "_u", "_v", "_yaw")
+    __slots__ = ("_a", "_limits", "_p", "_ready", "_target_xy", "_v", "_yaw")
 
     def __init__(self, limits: SmootherLimits) -> None:
         self._limits = limits
@@ -442,91 +223,6 @@ class SetpointSmoother:
             yaw_rate_rad_s=yaw_rate,
         )
 
-    def _anchor(self, nx: float, ny: float, vel_max: float, distance: float) -> None:
-        """Re-anchor the horizontal frame on the direction ``(nx, ny)`` to the target, if possible.
-
-        Refused, keeping the current frame (in which both axes still converge on the target's
-        coordinates), when no split of the limits fits the state or when the along-track braking
-        towards the target ``distance`` [m] away would no longer stop short of it.
-        """
-        lim = self._limits
-        v, a = self._v, self._a
-        v_cr, a_cr = v[1] * nx - v[0] * ny, a[1] * nx - a[0] * ny
-        if abs(v_cr) < _CROSS_EPS and abs(a_cr) < _CROSS_EPS:
-            self._u = (nx, ny)  # straight at the target (the rounding noise across is dropped)
-            self._cross_share = 0.0
-            return
-        acc, jerk = lim.acc_xy_m_s2, lim.jerk_m_s3
-        v_al, a_al = v[0] * nx + v[1] * ny, a[0] * nx + a[1] * ny
-        s_min = _share(v_cr, a_cr, vel_max, acc, jerk)
-        c_min = _share(v_al, a_al, vel_max, acc, jerk)
-        if s_min * s_min + c_min * c_min > 1.0 + 1e-12:
-            return
-        c = _sqrt(max(0.0, 1.0 - s_min * s_min))
-        if c == 0.0 or _stop_peak(v_al, a_al, acc * c, jerk * c) <= distance + _FEASIBLE_TOL_M:
-            self._u = (nx, ny)
-            self._cross_share = s_min  # the split just checked; _split may widen it (checking again)
-
-    def _split(
-        self, e_al: float, v_al: float, a_al: float, v_cr: float, a_cr: float, vel_max: float
-    ) -> float:
-        """Cross-track share ``s`` of the horizontal limits for this period (along gets ``√(1 − s²)``).
-
-        At least what the cross-track state needs, and up to ``_CROSS_SHARE`` so that it converges
-        briskly, as long as the along-track state fits the rest and (when the share grows) its
-        braking still stops short of the target.
-        """
-        lim = self._limits
-        acc, jerk = lim.acc_xy_m_s2, lim.jerk_m_s3
-        s_min = _share(v_cr, a_cr, vel_max, acc, jerk)
-        c_min = _share(v_al, a_al, vel_max, acc, jerk)
-        norm2 = s_min * s_min + c_min * c_min
-        if norm2 > 1.0:
-            # beyond the vector limits (a reset from a fast vehicle, a lowered speed limit): share in
-            # proportion, so that both axes decelerate back within their parts
-            return s_min / _sqrt(norm2)
-        s = max(s_min, min(_CROSS_SHARE, _sqrt(1.0 - c_min * c_min)))
-        s_prev = self._cross_share
-        if s > s_prev:
-            c = _sqrt(max(0.0, 1.0 - s * s))
-            if e_al < 0.0:
-                e_al, v_al, a_al = -e_al, -v_al, -a_al
-            if c > 0.0 and _stop_peak(v_al, a_al, acc * c, jerk * c) > e_al + _FEASIBLE_TOL_M:
-                s = max(s_min, s_prev)
-        return s
-
-    def _anchor_velocity(self, nx: float, ny: float, vel_max: float, t_al: float, t_cr: float) -> None:
-        """Velocity mode: re-anchor on the direction ``(nx, ny)`` of the velocity change if a split fits.
-
-        ``t_al``, ``t_cr`` are the target velocity's components in the new frame [m/s].
-        """
-        lim = self._limits
-        v, a = self._v, self._a
-        acc, jerk = lim.acc_xy_m_s2, lim.jerk_m_s3
-        v_cr, a_cr = v[1] * nx - v[0] * ny, a[1] * nx - a[0] * ny
-        v_al, a_al = v[0] * nx + v[1] * ny, a[0] * nx + a[1] * ny
-        s_min = max(_share(v_cr, a_cr, vel_max, acc, jerk), abs(t_cr) / vel_max)
-        c_min = max(_share(v_al, a_al, vel_max, acc, jerk), abs(t_al) / vel_max)
-        if s_min * s_min + c_min * c_min > 1.0 + 1e-12:
-            return
-        self._u = (nx, ny)
-        if s_min == 0.0 and a_cr == 0.0:
-            self._cross_share = 0.0
-        else:
-            self._cross_share = max(s_min, min(_CROSS_SHARE, _sqrt(max(0.0, 1.0 - c_min * c_min))))
-
-    def _advance_xy(
-        self, along: tuple[float, float, float], cross: tuple[float, float, float], ux: float, uy: float
-    ) -> None:
-        ds, v_al, a_al = along
-        dc, v_cr, a_cr = cross
-        wx, wy = -uy, ux
-        p, v, a = self._p, self._v, self._a
-        p[0] += ds * ux + dc * wx
-        p[1] += ds * uy + dc * wy
-        v[0], v[1] = v_al * ux + v_cr * wx, v_al * uy + v_cr * wy
-        a[0], a[1] = a_al * ux + a_cr * wx, a_al * uy + a_cr * wy
-
     def update(
         self,
         target_pos_enu_m: Vec3,
@@ -577,7 +273,7 @@ class SetpointSmoother:
         v_cr, a_cr = v[1] * ux - v[0] * uy, a[1] * ux - a[0] * uy
         e_al, e_cr = dx * ux + dy * uy, dy * ux - dx * uy
         acc, jerk = lim.acc_xy_m_s2, lim.jerk_m_s3
-        if abs(v_cr) < _CROSS_EPS and abs(a_cr) < _CROSS_EPS and abs(e_cr) < _SNAP_M:
+        if abs(v_cr) < CROSS_EPS and abs(a_cr) < CROSS_EPS and abs(e_cr) < _SNAP_M:
             s, c = 0.0, 1.0
             cross = (0.0, 0.0, 0.0)  # on the line: no cross-track motion (rounding noise dropped)
         else:
@@ -585,13 +281,13 @@ class SetpointSmoother:
             c = _sqrt(max(0.0, 1.0 - s * s))
             if s > 0.0:
                 vs = vel_max * s
-                cross = _axis_position_step(e_cr, v_cr, a_cr, vs, vs, acc * s, jerk * s, dt_s)
+                cross = axis_position_step(e_cr, v_cr, a_cr, vs, vs, acc * s, jerk * s, dt_s)
             else:
                 cross = (0.0, v_cr, a_cr)
         self._cross_share = s
         if c > 0.0 and (e_al != 0.0 or v_al != 0.0 or a_al != 0.0):
             vc = vel_max * c
-            along = _axis_position_step(e_al, v_al, a_al, vc, vc, acc * c, jerk * c, dt_s)
+            along = axis_position_step(e_al, v_al, a_al, vc, vc, acc * c, jerk * c, dt_s)
         else:  # no share (the along-track state is at rest then)
             along = (dt_s * (v_al + 0.5 * a_al * dt_s), v_al + a_al * dt_s, a_al)
         self._advance_xy(along, cross, ux, uy)
@@ -608,7 +304,7 @@ class SetpointSmoother:
         # --- vertical: its own axis, climb and descent speeds -------------------------------------------
         ez = tz - p[2]
         if ez != 0.0 or v[2] != 0.0 or a[2] != 0.0:
-            dz, v[2], a[2] = _axis_position_step(
+            dz, v[2], a[2] = axis_position_step(
                 ez, v[2], a[2], lim.vel_up_m_s, lim.vel_down_m_s, lim.acc_z_m_s2, jerk, dt_s
             )
             p[2] += dz
@@ -665,25 +361,29 @@ class SetpointSmoother:
         v_cr, a_cr = v[1] * ux - v[0] * uy, a[1] * ux - a[0] * uy
         s = self._cross_share
         if s > 0.0:
-            c_min = _share(v_al, a_al, vel_max, acc, jerk)
-            s = min(1.0, max(_share(v_cr, a_cr, vel_max, acc, jerk), min(s, _sqrt(max(0.0, 1.0 - c_min**2)))))
+            c_min = share(v_al, a_al, vel_max, acc, jerk)
+            s = min(1.0, max(share(v_cr, a_cr, vel_max, acc, jerk), min(s, _sqrt(max(0.0, 1.0 - c_min**2)))))
             self._cross_share = s
         c = _sqrt(max(0.0, 1.0 - s * s))
         vc, vs = vel_max * c, vel_max * s
         t_al = min(vc, max(-vc, tvx * ux + tvy * uy))
         t_cr = min(vs, max(-vs, tvy * ux - tvx * uy))
         if c > 0.0:
-            along = _advance(v_al, a_al, _velocity_profile(v_al, a_al, t_al, acc * c, jerk * c), t_al, dt_s)
+            along = advance_profile(
+                v_al, a_al, velocity_profile(v_al, a_al, t_al, acc * c, jerk * c), t_al, dt_s
+            )
         else:
             along = (0.0, v_al, a_al)
         if s > 0.0:
-            cross = _advance(v_cr, a_cr, _velocity_profile(v_cr, a_cr, t_cr, acc * s, jerk * s), t_cr, dt_s)
+            cross = advance_profile(
+                v_cr, a_cr, velocity_profile(v_cr, a_cr, t_cr, acc * s, jerk * s), t_cr, dt_s
+            )
         else:
             cross = (0.0, 0.0, 0.0)
         self._advance_xy(along, cross, ux, uy)
 
-        prof_z = _velocity_profile(v[2], a[2], tvz, lim.acc_z_m_s2, jerk)
-        dz, v[2], a[2] = _advance(v[2], a[2], prof_z, tvz, dt_s)
+        prof_z = velocity_profile(v[2], a[2], tvz, lim.acc_z_m_s2, jerk)
+        dz, v[2], a[2] = advance_profile(v[2], a[2], prof_z, tvz, dt_s)
         p[2] += dz
 
         yaw_rate = self._yaw_step(target_yaw_rad, dt_s)
