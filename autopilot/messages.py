@@ -11,7 +11,7 @@ clock (simulated time in lockstep), never wall-clock epoch.
 
 from __future__ import annotations
 
-from dataclasses import MISSING, dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 from autopilot.rotation import QUAT_IDENTITY, Quat, Vec3
@@ -254,38 +254,6 @@ class ActuatorOutputs:
     lockstep: bool
 
 
-def direct_init(cls: type[Any]) -> None:
-    """Give the frozen, slotted dataclass ``cls`` an ``__init__`` that stores its fields straight into
-    their slots.
-
-    The generated ``__init__`` of a frozen dataclass sets each field through ``object.__setattr__``
-    (its own ``__setattr__`` refuses): about 0.1 µs a field, a noticeable share of a 250 Hz loop that
-    makes several messages each period. The slot descriptors' ``__set__`` does the same store without
-    the lookup. Same signature, defaults and result; frozen, equality, hashing, ``repr`` and
-    ``dataclasses.replace`` are untouched (tested against the dataclass's own ``__init__``). Only for
-    classes without ``__post_init__`` or default factories.
-    """
-    names, params, scope = [], [], {}
-    for f in fields(cls):
-        if f.default_factory is not MISSING or not f.init:
-            raise TypeError(f"{cls.__name__}.{f.name}: direct_init handles plain fields only")
-        names.append(f.name)
-        scope[f"_set_{f.name}"] = cls.__dict__[f.name].__set__
-        if f.default is MISSING:
-            params.append(f.name)
-        else:
-            scope[f"_default_{f.name}"] = f.default
-            params.append(f"{f.name}=_default_{f.name}")
-    if hasattr(cls, "__post_init__"):
-        raise TypeError(f"{cls.__name__} has __post_init__: direct_init would skip it")
-    body = "".join(f"    _set_{n}(self, {n})\n" for n in names)
-    exec(f"def __init__(self, {', '.join(params)}):\n{body}", scope)  # generated from the field names alone
-    init = scope["__init__"]
-    init.__qualname__ = f"{cls.__qualname__}.__init__"
-    init.__doc__ = cls.__init__.__doc__
-    cls.__init__ = init
-
-
 MESSAGE_TYPES: tuple[type[Any], ...] = (
     VehicleState,
     TrajectorySetpoint,
@@ -301,6 +269,3 @@ MESSAGE_TYPES: tuple[type[Any], ...] = (
     ActuatorOutputs,
 )
 """Every message type of this module."""
-
-for _cls in MESSAGE_TYPES:
-    direct_init(_cls)
