@@ -160,15 +160,6 @@ def quat_rotate(q: Quat, v: Vec3) -> Vec3:
     )
 
 
-def mat_vec(R: Mat3, v: Vec3) -> Vec3:
-    """``R v``."""
-    return (
-        R[0] * v[0] + R[1] * v[1] + R[2] * v[2],
-        R[3] * v[0] + R[4] * v[1] + R[5] * v[2],
-        R[6] * v[0] + R[7] * v[1] + R[8] * v[2],
-    )
-
-
 def mat_t_vec(R: Mat3, v: Vec3) -> Vec3:
     """``Rᵀ v`` (seed eq. 2: the transpose maps world to body)."""
     return (
@@ -176,11 +167,6 @@ def mat_t_vec(R: Mat3, v: Vec3) -> Vec3:
         R[1] * v[0] + R[4] * v[1] + R[7] * v[2],
         R[2] * v[0] + R[5] * v[1] + R[8] * v[2],
     )
-
-
-def mat_transpose(R: Mat3) -> Mat3:
-    """``Rᵀ``."""
-    return (R[0], R[3], R[6], R[1], R[4], R[7], R[2], R[5], R[8])
 
 
 def mat_mul(A: Mat3, B: Mat3) -> Mat3:
@@ -217,8 +203,3 @@ def body_rates_from_euler_rates(roll_rad: float, pitch_rad: float, euler_rates_r
     sf, cf = math.sin(roll_rad), math.cos(roll_rad)
     st, ct = math.sin(pitch_rad), math.cos(pitch_rad)
     return (dphi - st * dpsi, cf * dtheta + sf * ct * dpsi, -sf * dtheta + cf * ct * dpsi)
-
-
-def is_finite_vec(v: tuple[float, ...]) -> bool:
-    """True when every component is a finite float."""
-    return all(math.isfinite(c) for c in v)

@@ -250,10 +250,6 @@ class SensorSuite:
         values: list[float] = out.tolist()
         return values
 
-    def gps_due(self, time_us: int) -> bool:
-        """Whether :meth:`gps` would return a fix at ``time_us`` [µs] (does not change the schedule)."""
-        return self._gps_restarts(time_us) or time_us >= self._gps_due_us(self._gps_count)
-
     def gps(self, state: PlantState) -> GpsSample | None:
         """A GNSS fix if one is due at ``state.time_us``, else ``None``.
 

@@ -119,11 +119,6 @@ class MissionExecutor(MissionRunner):
         total = self._store.count(MissionType.MISSION)
         return (min(self._store.current_seq, max(0, total - 1)), total, int(self._state))
 
-    @property
-    def speed_override_m_s(self) -> float | None:
-        """Horizontal speed set by DO_CHANGE_SPEED items (None: cruise)."""
-        return self._speed
-
     # --- internals ---------------------------------------------------------------------------------
 
     def _sync(self) -> None:
