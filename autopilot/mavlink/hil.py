@@ -21,7 +21,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.airframe import STANDARD_GRAVITY_M_S2, Frame
 from autopilot.environment import isa_altitude_m
-from autopilot.mavlink.codec import FastSpec, MavlinkCodec, MAVLinkMessage
+from autopilot.mavlink.codec import FastSpec, MavlinkCodec
 from autopilot.mavlink.frames import (
     enu_to_ned,
     flu_to_frd,
@@ -158,26 +158,11 @@ def hil_sensor_samples(v: Values) -> tuple[ImuSample | None, MagSample | None, B
     return imu, mag, baro
 
 
-def encode_hil_sensor(
-    codec: MavlinkCodec,  # noqa: ARG001 - kept for a uniform encode_* signature
-    imu: ImuSample,
-    mag: MagSample | None,
-    baro: BaroSample | None,
-) -> MAVLinkMessage:
-    """HIL_SENSOR as a pymavlink message (see :func:`hil_sensor_values`)."""
-    return HIL_SENSOR.message(hil_sensor_values(imu, mag, baro))
-
-
 def pack_hil_sensor(
     codec: MavlinkCodec, imu: ImuSample, mag: MagSample | None, baro: BaroSample | None
 ) -> bytes:
     """HIL_SENSOR as a MAVLink 2 frame (the 250 Hz path)."""
     return codec.pack(HIL_SENSOR, hil_sensor_values(imu, mag, baro))
-
-
-def decode_hil_sensor(msg: MAVLinkMessage) -> tuple[ImuSample | None, MagSample | None, BaroSample | None]:
-    """:func:`hil_sensor_samples` of a pymavlink HIL_SENSOR message."""
-    return hil_sensor_samples(HIL_SENSOR.values_of(msg))
 
 
 def hil_gps_values(gps: GpsSample) -> Values:
@@ -227,19 +212,9 @@ def hil_gps_sample(v: Values) -> GpsSample:
     )
 
 
-def encode_hil_gps(codec: MavlinkCodec, gps: GpsSample) -> MAVLinkMessage:  # noqa: ARG001 - uniform signature
-    """HIL_GPS as a pymavlink message (see :func:`hil_gps_values`)."""
-    return HIL_GPS.message(hil_gps_values(gps))
-
-
 def pack_hil_gps(codec: MavlinkCodec, gps: GpsSample) -> bytes:
     """HIL_GPS as a MAVLink 2 frame."""
     return codec.pack(HIL_GPS, hil_gps_values(gps))
-
-
-def decode_hil_gps(msg: MAVLinkMessage) -> GpsSample:
-    """:func:`hil_gps_sample` of a pymavlink HIL_GPS message."""
-    return hil_gps_sample(HIL_GPS.values_of(msg))
 
 
 # --- ground truth ----------------------------------------------------------------------------------
@@ -302,19 +277,9 @@ def hil_state_quaternion_truth(v: Values) -> GroundTruth:
     )
 
 
-def encode_hil_state_quaternion(codec: MavlinkCodec, truth: GroundTruth) -> MAVLinkMessage:  # noqa: ARG001
-    """HIL_STATE_QUATERNION as a pymavlink message (see :func:`hil_state_quaternion_values`)."""
-    return HIL_STATE_QUATERNION.message(hil_state_quaternion_values(truth))
-
-
 def pack_hil_state_quaternion(codec: MavlinkCodec, truth: GroundTruth) -> bytes:
     """HIL_STATE_QUATERNION as a MAVLink 2 frame (the 250 Hz path)."""
     return codec.pack(HIL_STATE_QUATERNION, hil_state_quaternion_values(truth))
-
-
-def decode_hil_state_quaternion(msg: MAVLinkMessage) -> GroundTruth:
-    """:func:`hil_state_quaternion_truth` of a pymavlink HIL_STATE_QUATERNION message."""
-    return hil_state_quaternion_truth(HIL_STATE_QUATERNION.values_of(msg))
 
 
 # --- actuators -------------------------------------------------------------------------------------
@@ -348,16 +313,6 @@ def hil_actuator_outputs(frame: Frame, v: Values) -> ActuatorOutputs:
     return ActuatorOutputs(int(v[0]), rotor, armed, bool(int(v[1]) & _LOCKSTEP))
 
 
-def encode_hil_actuator_controls(codec: MavlinkCodec, frame: Frame, out: ActuatorOutputs) -> MAVLinkMessage:  # noqa: ARG001
-    """HIL_ACTUATOR_CONTROLS as a pymavlink message (see :func:`hil_actuator_controls_values`)."""
-    return HIL_ACTUATOR_CONTROLS.message(hil_actuator_controls_values(frame, out))
-
-
 def pack_hil_actuator_controls(codec: MavlinkCodec, frame: Frame, out: ActuatorOutputs) -> bytes:
     """HIL_ACTUATOR_CONTROLS as a MAVLink 2 frame (the 250 Hz path)."""
     return codec.pack(HIL_ACTUATOR_CONTROLS, hil_actuator_controls_values(frame, out))
-
-
-def decode_hil_actuator_controls(frame: Frame, msg: MAVLinkMessage) -> ActuatorOutputs:
-    """:func:`hil_actuator_outputs` of a pymavlink HIL_ACTUATOR_CONTROLS message."""
-    return hil_actuator_outputs(frame, HIL_ACTUATOR_CONTROLS.values_of(msg))

@@ -21,14 +21,12 @@ from autopilot.mavlink.hil import (
     HIL_GPS,
     HIL_SENSOR,
     HIL_STATE_QUATERNION,
-    decode_hil_actuator_controls,
-    decode_hil_sensor,
-    encode_hil_actuator_controls,
-    encode_hil_gps,
-    encode_hil_sensor,
-    encode_hil_state_quaternion,
+    hil_actuator_controls_values,
     hil_actuator_outputs,
+    hil_gps_values,
     hil_sensor_samples,
+    hil_sensor_values,
+    hil_state_quaternion_values,
     pack_hil_actuator_controls,
     pack_hil_gps,
     pack_hil_sensor,
@@ -138,24 +136,30 @@ def test_hil_helpers_pack_what_the_object_api_encodes() -> None:
     )
     out = ActuatorOutputs(123_456, (0.5, 0.6, 0.7, 0.8), armed=True, lockstep=True)
     a, b = MavlinkCodec(1, 1), MavlinkCodec(1, 1)
-    assert pack_hil_sensor(a, imu, mag, baro) == b.encode(encode_hil_sensor(b, imu, mag, baro))
-    assert pack_hil_gps(a, gps) == b.encode(encode_hil_gps(b, gps))
-    assert pack_hil_state_quaternion(a, truth) == b.encode(encode_hil_state_quaternion(b, truth))
+    assert pack_hil_sensor(a, imu, mag, baro) == b.encode(
+        HIL_SENSOR.message(hil_sensor_values(imu, mag, baro))
+    )
+    assert pack_hil_gps(a, gps) == b.encode(HIL_GPS.message(hil_gps_values(gps)))
+    assert pack_hil_state_quaternion(a, truth) == b.encode(
+        HIL_STATE_QUATERNION.message(hil_state_quaternion_values(truth))
+    )
     for frame in (Frame.X, Frame.PLUS):
         assert pack_hil_actuator_controls(a, frame, out) == b.encode(
-            encode_hil_actuator_controls(b, frame, out)
+            HIL_ACTUATOR_CONTROLS.message(hil_actuator_controls_values(frame, out))
         )
     rx = MavlinkCodec(2, 1)
     frame_bytes = pack_hil_sensor(a, imu, mag, baro)
     (msg,) = rx.decode_datagram(frame_bytes)
     values = rx.unpack(HIL_SENSOR, frame_bytes)
     assert values is not None
-    assert hil_sensor_samples(values) == decode_hil_sensor(msg)
+    assert hil_sensor_samples(values) == hil_sensor_samples(HIL_SENSOR.values_of(msg))
     act = pack_hil_actuator_controls(a, Frame.X, out)
     (amsg,) = rx.decode_datagram(act)
     avalues = rx.unpack(HIL_ACTUATOR_CONTROLS, act)
     assert avalues is not None
-    assert hil_actuator_outputs(Frame.X, avalues) == decode_hil_actuator_controls(Frame.X, amsg)
+    assert hil_actuator_outputs(Frame.X, avalues) == hil_actuator_outputs(
+        Frame.X, HIL_ACTUATOR_CONTROLS.values_of(amsg)
+    )
     assert HIL_SENSOR.msgid == mavlink2.MAVLINK_MSG_ID_HIL_SENSOR
 
 

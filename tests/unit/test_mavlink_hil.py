@@ -10,15 +10,19 @@ from autopilot.airframe import Frame
 from autopilot.mavlink.codec import MavlinkCodec
 from autopilot.mavlink.hil import (
     ALL_SENSOR_BITS,
+    HIL_ACTUATOR_CONTROLS,
+    HIL_GPS,
+    HIL_SENSOR,
+    HIL_STATE_QUATERNION,
     HilDecodeError,
-    decode_hil_actuator_controls,
-    decode_hil_gps,
-    decode_hil_sensor,
-    decode_hil_state_quaternion,
-    encode_hil_actuator_controls,
-    encode_hil_gps,
-    encode_hil_sensor,
-    encode_hil_state_quaternion,
+    hil_actuator_controls_values,
+    hil_actuator_outputs,
+    hil_gps_sample,
+    hil_gps_values,
+    hil_sensor_samples,
+    hil_sensor_values,
+    hil_state_quaternion_truth,
+    hil_state_quaternion_values,
 )
 from autopilot.messages import ActuatorOutputs, BaroSample, GpsSample, GroundTruth, ImuSample, MagSample
 from autopilot.rotation import euler_to_quat
@@ -32,17 +36,16 @@ def wire(msg: object) -> object:
 
 
 def test_hil_sensor_level_at_rest_reads_minus_g_on_frd_z() -> None:
-    codec = MavlinkCodec(1, 200)
     imu = ImuSample(4000, (0.0, 0.0, 9.80665), (0.1, 0.2, 0.3))
     mag = MagSample(4000, (0.2, -0.05, -0.4))
     baro = BaroSample(4000, 955.98, 11.0)
-    msg = wire(encode_hil_sensor(codec, imu, mag, baro))
+    msg = wire(HIL_SENSOR.message(hil_sensor_values(imu, mag, baro)))
     # every group complete; no differential-pressure sensor on a quad, so bit 10 stays clear
     assert msg.fields_updated == ALL_SENSOR_BITS & ~(1 << 10)  # type: ignore[attr-defined]
     assert msg.zacc == pytest.approx(-9.80665)  # type: ignore[attr-defined]
     assert (msg.xgyro, msg.ygyro, msg.zgyro) == pytest.approx((0.1, -0.2, -0.3))  # type: ignore[attr-defined]
     assert msg.pressure_alt == pytest.approx(488.0, abs=0.5)  # type: ignore[attr-defined]
-    imu2, mag2, baro2 = decode_hil_sensor(msg)
+    imu2, mag2, baro2 = hil_sensor_samples(HIL_SENSOR.values_of(msg))
     assert imu2 is not None and mag2 is not None and baro2 is not None
     assert imu2.accel_flu_m_s2 == pytest.approx(imu.accel_flu_m_s2)
     assert imu2.gyro_flu_rad_s == pytest.approx(imu.gyro_flu_rad_s)
@@ -56,7 +59,7 @@ def test_incomplete_groups_are_ignored() -> None:
     msg = codec.mav.hil_sensor_encode(
         1, 0, 0, -9.8, 0, 0, 0, 0.2, 0, 0.4, 1000.0, 0, 0, 15.0, 0b111 | 0b111000 | (1 << 9)
     )
-    imu, mag, baro = decode_hil_sensor(wire(msg))
+    imu, mag, baro = hil_sensor_samples(HIL_SENSOR.values_of(wire(msg)))
     assert imu is not None
     assert mag is None  # no mag bits
     assert baro is None  # abs_pressure without pressure_alt and temperature: incomplete group
@@ -68,29 +71,28 @@ def test_non_finite_sensor_values_are_refused() -> None:
         1, math.nan, 0, -9.8, 0, 0, 0, 0, 0, 0, 1000.0, 0, 0, 15.0, ALL_SENSOR_BITS
     )
     with pytest.raises(HilDecodeError):
-        decode_hil_sensor(wire(msg))
+        hil_sensor_samples(HIL_SENSOR.values_of(wire(msg)))
 
 
 def test_hil_gps_units_and_round_trip() -> None:
-    codec = MavlinkCodec(1, 200)
     gps = GpsSample(100_000, 47.3977421, 8.5455941, 488.25, (1.0, 2.0, -0.5), 0.3, 0.4, 3, 10)
-    msg = wire(encode_hil_gps(codec, gps))
+    msg = wire(HIL_GPS.message(hil_gps_values(gps)))
     assert (msg.vn, msg.ve, msg.vd) == (200, 100, 50)  # type: ignore[attr-defined]  # cm/s NED
     assert msg.alt == 488250  # type: ignore[attr-defined]  # mm
     assert msg.cog == round(math.degrees(math.atan2(1.0, 2.0)) * 100)  # type: ignore[attr-defined]
-    back = decode_hil_gps(msg)
+    back = hil_gps_sample(HIL_GPS.values_of(msg))
     assert back.lat_deg == pytest.approx(gps.lat_deg, abs=1e-7)
     assert back.vel_enu_m_s == pytest.approx(gps.vel_enu_m_s)
     assert (back.eph_m, back.epv_m, back.fix_type, back.satellites) == (0.3, 0.4, 3, 10)
 
 
 def test_hil_state_quaternion_round_trip() -> None:
-    codec = MavlinkCodec(1, 200)
     q = euler_to_quat(0.1, 0.2, 0.3)
     truth = GroundTruth(
         8000, 47.39, 8.54, 500.0, (0.0, 0.0, 12.0), (1.0, -2.0, 0.5), q, (0.1, 0.2, 0.3), (0, 0, 9.8)
     )
-    back = decode_hil_state_quaternion(wire(encode_hil_state_quaternion(codec, truth)))
+    msg = wire(HIL_STATE_QUATERNION.message(hil_state_quaternion_values(truth)))
+    back = hil_state_quaternion_truth(HIL_STATE_QUATERNION.values_of(msg))
     assert abs(sum(a * b for a, b in zip(back.q_enu_flu, q, strict=True))) == pytest.approx(1.0, abs=1e-6)
     assert back.vel_enu_m_s == pytest.approx(truth.vel_enu_m_s)
     assert back.rate_flu_rad_s == pytest.approx(truth.rate_flu_rad_s, abs=1e-6)
@@ -99,37 +101,32 @@ def test_hil_state_quaternion_round_trip() -> None:
 
 @pytest.mark.parametrize("frame", [Frame.X, Frame.PLUS])
 def test_actuators_in_wire_order(frame: Frame) -> None:
-    codec = MavlinkCodec(1, 1)
     out = ActuatorOutputs(4000, (0.1, 0.2, 0.3, 0.4), armed=True, lockstep=True)
-    msg = wire(encode_hil_actuator_controls(codec, frame, out))
+    msg = wire(HIL_ACTUATOR_CONTROLS.message(hil_actuator_controls_values(frame, out)))
     order = {Frame.X: (2, 4, 1, 3), Frame.PLUS: (4, 2, 1, 3)}[frame]
     assert list(msg.controls[:4]) == pytest.approx([out.rotor_norm[i - 1] for i in order])  # type: ignore[attr-defined]
     assert msg.mode & 128 and msg.flags & 1  # type: ignore[attr-defined]
-    back = decode_hil_actuator_controls(frame, msg)
+    back = hil_actuator_outputs(frame, HIL_ACTUATOR_CONTROLS.values_of(msg))
     assert back.rotor_norm == pytest.approx(out.rotor_norm)
     assert back.armed and back.lockstep
 
 
 def test_disarmed_sends_zeros_and_bad_values_become_safe() -> None:
     codec = MavlinkCodec(1, 1)
-    msg = wire(
-        encode_hil_actuator_controls(
-            codec, Frame.X, ActuatorOutputs(0, (0.5,) * 4, armed=False, lockstep=True)
-        )
-    )
+    disarmed = ActuatorOutputs(0, (0.5,) * 4, armed=False, lockstep=True)
+    msg = wire(HIL_ACTUATOR_CONTROLS.message(hil_actuator_controls_values(Frame.X, disarmed)))
     assert list(msg.controls[:4]) == [0.0] * 4  # type: ignore[attr-defined]
     bad = codec.mav.hil_actuator_controls_encode(0, [math.nan, 2.0, -1.0, 0.5] + [0.0] * 12, 129, 1)
-    out = decode_hil_actuator_controls(Frame.X, wire(bad))
+    out = hil_actuator_outputs(Frame.X, HIL_ACTUATOR_CONTROLS.values_of(wire(bad)))
     assert sorted(out.rotor_norm) == [0.0, 0.0, 0.5, 1.0]
 
 
 @pytest.mark.parametrize("frame", [Frame.X, Frame.PLUS])
 def test_outgoing_rotor_values_are_clamped_to_0_1_and_nan_is_0(frame: Frame) -> None:
-    codec = MavlinkCodec(1, 1)
     norms = (math.nan, 2.0, -1.0, 0.5)  # seed rotors 1..4
     out = ActuatorOutputs(0, norms, armed=True, lockstep=True)
-    msg = wire(encode_hil_actuator_controls(codec, frame, out))
-    back = decode_hil_actuator_controls(frame, msg)
+    msg = wire(HIL_ACTUATOR_CONTROLS.message(hil_actuator_controls_values(frame, out)))
+    back = hil_actuator_outputs(frame, HIL_ACTUATOR_CONTROLS.values_of(msg))
     assert back.rotor_norm == (0.0, 1.0, 0.0, 0.5)  # seed order again, each value made safe
 
 
