@@ -129,14 +129,14 @@ class SpinMargin:
     within [``min_us``, ``max_us``] and recomputed every ``window // 4`` samples: a burst of late
     wake-ups widens it within a second at 250 Hz, and it narrows again once they have left the window.
 
-    Why adaptive: on the project's 2-vCPU test VM a timerfd wake-up of a halted vCPU is late by
-    100-200 µs at the median, but 0.5-1 % of them are late by 1-10 ms, depending on the host's load
-    (a loop that never sleeps sees no such stalls: p99 15-45 µs). A fixed margin is either too short
-    there or wastes CPU on a machine that wakes on time. The defaults cover 99.8 % of the last 1000
-    wake-ups (4 s at 250 Hz). Once a full window asks for more than a quarter of ``max_us``, the
-    margin goes to ``max_us``: on that VM the sleep left over still stalled now and then (tick
-    lateness p99 0.3-0.4 ms with a 1.2-1.5 ms margin and 0.9-1.4 ms with 3-3.6 ms, at 250 Hz), never
-    sleeping did not (p99 18-110 µs in 10 of 12 runs, 0.3 and 1 ms in two of heavy host load).
+    Why adaptive: on the project's 2-vCPU test VM a timerfd wake-up of a halted vCPU is typically late
+    by a small fraction of a 250 Hz period, but about one in a hundred is late by milliseconds,
+    depending on the host's load (a loop that never sleeps sees no such stalls). A fixed margin is
+    either too short there or wastes CPU on a machine that wakes on time. The defaults cover 99.8 % of
+    the last 1000 wake-ups (4 s at 250 Hz). Once a full window asks for more than a quarter of
+    ``max_us``, the margin goes to ``max_us``: on that VM the sleep left over still stalled now and
+    then, the later the longer the margin, while never sleeping kept the ticks on time in all but
+    runs of heavy host load (the control loop's exit line prints the lateness it saw).
     With ``max_us`` one period, as the autopilot sets it, the loop then polls for the rest of the run
     (no more wake-ups to learn from): a machine that stalled like that once is not trusted again.
     """
@@ -207,9 +207,10 @@ class WallClock:
         """Args:
         use_timerfd: sleep on a timerfd (Linux); False: plain ``asyncio.sleep``.
         spin_us: wake at least this long before each deadline and wait the rest actively [µs]. A
-            virtual CPU that halts when idle takes ~100 µs (and now and then milliseconds) to be woken
-            by the host; the last part before a deadline is spent polling the clock instead, so the
-            tick starts on time at the cost of that much CPU per tick (0: never spin).
+            virtual CPU that halts when idle takes a noticeable part of a period (and now and then
+            milliseconds) to be woken by the host; the last part before a deadline is spent polling
+            the clock instead, so the tick starts on time at the cost of that much CPU per tick
+            (0: never spin).
         spin_max_us: let the margin grow up to this [µs] to cover the wake-up delays this machine
             shows (:class:`SpinMargin`); at most ``spin_us``: a fixed margin.
         """

@@ -1,9 +1,10 @@
 """Local ENU ↔ WGS-84 geodetic around an origin, on top of pymap3d.
 
-``pymap3d.geodetic2enu`` is exact and is used as it is (~20 µs). Its inverse ``enu2geodetic`` goes
-through ``ecef2geodetic`` and takes ~270 µs, too slow for a 250 Hz ground-truth stream, so
-:meth:`LocalFrame.enu_to_geodetic` does the same two steps in scalar arithmetic (~3 µs): ENU → ECEF by
-the tangent-frame rotation about the origin's ECEF position (from ``pymap3d.geodetic2ecef``), then
+``pymap3d.geodetic2enu`` is exact and fast enough to be used as it is. Its inverse ``enu2geodetic``
+goes through ``ecef2geodetic`` and is an order of magnitude slower, too slow for a 250 Hz
+ground-truth stream, so :meth:`LocalFrame.enu_to_geodetic` does the same two steps in scalar
+arithmetic, with the origin's part computed once: ENU → ECEF by the tangent-frame rotation about the
+origin's ECEF position (from ``pymap3d.geodetic2ecef``), then
 ECEF → geodetic by the classic fixed-point iteration on latitude with the ellipsoid of
 ``pymap3d.Ellipsoid("wgs84")``, which converges to far below a millimetre in a few steps near the
 surface. The tests hold it to pymap3d's own ``enu2geodetic`` (1e-9 deg, 0.1 mm).

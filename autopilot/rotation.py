@@ -12,7 +12,8 @@ Conventions, stated once for the whole project:
 * Matrices are row-major 9-tuples ``(r11, r12, r13, r21, ..., r33)``.
 
 Everything here works on tuples of Python floats rather than numpy arrays: the control loop handles
-3- and 4-vectors, where numpy's per-call overhead (~1 µs) would dominate the arithmetic.
+3- and 4-vectors, where a numpy call's fixed overhead costs more than the dozen multiplications it
+would do.
 """
 
 from __future__ import annotations

@@ -1,20 +1,19 @@
 """Process runtime choices shared by the ``autopilot`` and ``sitl`` programs: event loop and CPU.
 
 * Event loop: ``uvloop`` (libuv, a drop-in asyncio loop) by default, plain ``asyncio`` on request. The
-  code is asyncio either way; on this project's lockstep ping-pong uvloop cuts the loop's own cost per
-  wake-up several-fold (a bare two-process UDP ping-pong on one core: 49 µs round trip with asyncio,
-  9 µs with uvloop; ``tools/bench_sitl.py`` reports both).
+  code is asyncio either way; on this project's lockstep ping-pong, where every step is a wake-up,
+  uvloop cuts the loop's own cost per wake-up several-fold (``tools/bench_sitl.py`` measures both).
 * CPU: a lockstep exchange is strictly sequential (the plant waits for the controller and vice versa),
-  so nothing runs in parallel, and on a virtual machine each cross-core wake-up costs tens of µs.
-  Measured on the project's 2-vCPU test VM: a blocking-socket UDP round trip takes 76 µs across the two
-  CPUs and 8 µs on one, and 27 µs across them when the receiver busy-polls. On one CPU the two Python
-  processes evict each other's caches at every switch; across CPUs each sleeping process pays the
-  wake-up. ``tools/bench_sitl.py``, quiet machine: one CPU 14-18×, unpinned 8-11×, one CPU each with
-  busy polling 18-29× real time (the spread is the host's: the same setup differs by 1.5× from one
-  hour to the next). Busy polling keeps both CPUs 100 % busy and slows everything else on the machine
-  (with a third busy process it fell to 6-9×), so ``sitl run`` busy-polls on two CPUs only when both
-  were idle over a short sample at start (:func:`idle_busy_pair`), and otherwise pins both processes
-  to one CPU; ``--busy-poll`` forces the first, ``--cpu N`` the second. ``--cpu`` and
+  so nothing runs in parallel, and on a virtual machine each cross-core wake-up costs tens of µs: on
+  the project's 2-vCPU test VM a UDP round trip across the two CPUs takes several times as long as
+  on one, unless the receiver busy-polls. On one CPU the two Python processes evict each other's
+  caches at every switch; across CPUs each sleeping process pays the wake-up. Measured with
+  ``tools/bench_sitl.py`` on a quiet machine, one CPU beats leaving the placement to the scheduler,
+  and one CPU each with busy polling beats both (the host's load moves every figure from one hour to
+  the next). Busy polling keeps both CPUs 100 % busy and slows everything else on the machine (a
+  third busy process took it below the unpinned case), so ``sitl run`` busy-polls on two CPUs only
+  when both were idle over a short sample at start (:func:`idle_busy_pair`), and otherwise pins both
+  processes to one CPU; ``--busy-poll`` forces the first, ``--cpu N`` the second. ``--cpu`` and
   ``--busy-poll-us`` do the same for processes started by hand.
 """
 
@@ -226,8 +225,8 @@ def raise_priority(nice: int) -> bool:
 
     Why: in real time the control loop shares the CPUs with the plant and the ground clients. Measured
     with ``tools/bench_telemetry.py`` on the 2-vCPU test VM, a client that woke on the loop's CPU took
-    its scheduler share there and made ticks late by milliseconds (p99 up to 805 µs with MAVSDK +
-    MAVProxy); at niceness −10 the same cases gave p99 15-137 µs. PX4 on Linux boards runs its
+    its scheduler share there and made ticks late by up to most of a millisecond (MAVSDK + MAVProxy);
+    at niceness −10 the same cases stayed several times closer to on time. PX4 on Linux boards runs its
     control work queues at SCHED_FIFO priorities for the same reason; a niceness keeps the loop
     preemptible, so a spinning loop cannot starve the rest of the machine. Lowering the niceness needs
     root or CAP_SYS_NICE.

@@ -26,8 +26,8 @@ renormalised after each sub-step. Rotor commands are held constant over a call t
 
 The kernel (:mod:`sitl.plant_kernel`: derivative, RK4 loop, ground projection) is scalar code over
 float64 arrays compiled with numba: a 4 ms control period is 16 derivative evaluations, which
-interpreted Python cannot do within the 80 µs budget on the target machine (~170 µs measured), while
-the compiled kernel takes a few µs.
+interpreted Python cannot do within the plant's share of a lockstep step faster than real time
+(``tools/bench_sitl.py`` prints the figures).
 """
 
 from __future__ import annotations

@@ -1,8 +1,9 @@
 """The plant's compiled kernel: derivative, RK4 loop and ground projection over float64 arrays.
 
 One source for the physics of :mod:`sitl.dynamics`: scalar code over float64 arrays, compiled by numba
-when it is installed (a 4 ms advance then costs a few µs instead of ~170 µs of interpreted Python) and
-run as plain Python otherwise (``NUMBA_DISABLE_JIT=1`` gives the interpreted path for debugging).
+when it is installed (interpreted, the 16 derivative evaluations of a 4 ms advance would take longer
+than the plant's share of a lockstep step) and run as plain Python otherwise (``NUMBA_DISABLE_JIT=1``
+gives the interpreted path for debugging).
 
 State array ``y``: the 18 integrated states of ``PlantState.flat`` (:data:`STATE_LEN`);
 :func:`step_kernel` returns them followed by the specific force [m/s², FLU] and the resting flag.

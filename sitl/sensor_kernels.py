@@ -27,9 +27,9 @@ class Normals:
 
     numpy's ``Generator.standard_normal(n)`` fills its output with the same sequence that n single
     draws give, so taking k numbers at a time from a block of ``block`` leaves every stream exactly as
-    before (same seed, same numbers) while one numpy call serves many samples (a call costs ~1.5 µs,
-    several per 250 Hz step otherwise). The compiled sensor kernels read the block in place
-    (:meth:`reserve`).
+    before (same seed, same numbers) while one numpy call serves many samples (a call's fixed cost
+    dwarfs drawing a dozen numbers, and each 250 Hz step would make several). The compiled sensor
+    kernels read the block in place (:meth:`reserve`).
     """
 
     __slots__ = ("_block", "_i", "_rng", "buf")

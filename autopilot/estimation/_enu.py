@@ -2,8 +2,9 @@
 
 The same two steps as ``pymap3d.geodetic2enu`` (WGS-84 geodetic → ECEF with pymap3d's formulation and
 ellipsoid, then the ECEF difference rotated into the origin's tangent frame), with the origin's ECEF
-position and its sines and cosines computed once: ~2 µs per fix instead of ~15 µs. The unit tests hold
-it to ``pymap3d.geodetic2enu`` (sub-micrometre over tens of kilometres).
+position and its sines and cosines computed once instead of for every fix, and plain floats instead
+of pymap3d's array-friendly calls. The unit tests hold it to ``pymap3d.geodetic2enu``
+(sub-micrometre over tens of kilometres).
 """
 
 from __future__ import annotations

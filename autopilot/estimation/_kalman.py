@@ -30,10 +30,11 @@ class UpdateResult:
 def small_inv(S: FloatArray) -> FloatArray:
     """Inverse of an innovation covariance, for filterpy's ``KalmanFilter.inv`` hook.
 
-    ``numpy.linalg.inv`` spends ~4 µs of Python-level checks on a 1×1 or 3×3 matrix; the reciprocal
-    and the closed-form 3×3 inverse (adjugate over determinant) cost a fraction of that. ``S`` is
-    symmetric positive definite here (``H P Hᵀ + R`` with ``R > 0``), so the closed form is well
-    conditioned. Other sizes go to ``numpy.linalg.inv``.
+    ``numpy.linalg.inv`` spends far more time on its Python-level checks than on a 1×1 or 3×3
+    inversion, and every fusion calls it; the reciprocal and the closed-form 3×3 inverse (adjugate
+    over determinant) skip that overhead. ``S`` is symmetric positive definite here
+    (``H P Hᵀ + R`` with ``R > 0``), so the closed form is well conditioned. Other sizes go to
+    ``numpy.linalg.inv``.
     """
     n = S.shape[0]
     if n == 1:
