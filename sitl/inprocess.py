@@ -5,8 +5,9 @@ order of a control period (sample in, :meth:`~FlightCore.control`, :meth:`~Fligh
 so it flies the app's schedule: the navigator and the position law in their own periods after the
 output, the attitude setpoint of a position period flying from the next period. The core runs in
 ground-truth mode on the plant's true state (as the simulator publishes it, about the default home,
-which is also the core's origin, so the local position is taken as it is); the setpoints of a schedule reach the navigator as offboard setpoints, as the
-autopilot's ``--script`` does, and the vehicle is armed in OFFBOARD from the first period.
+which is also the core's origin, so the local position is taken as it is); the setpoints of a
+schedule reach the navigator as offboard setpoints, as the autopilot's ``--script`` does, and the
+vehicle is armed in OFFBOARD from the first period.
 """
 
 from __future__ import annotations
