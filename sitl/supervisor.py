@@ -172,35 +172,64 @@ class Child:
         assert self.returncode is not None
         return self.returncode
 
-    def wait_line(self, pattern: str, timeout_s: float, stream: str | None = None) -> tuple[float, str]:
-        """The first line so far or to come that matches ``pattern`` (regex), with its arrival time.
+    @property
+    def line_count(self) -> int:
+        """Lines received so far (an index for :meth:`wait_match`'s ``since``)."""
+        with self._cond:
+            return len(self.lines)
+
+    def wait_match(
+        self,
+        pattern: str,
+        timeout_s: float,
+        *,
+        stream: str | None = None,
+        since: int = 0,
+        accept: Callable[[re.Match[str]], bool] | None = None,
+    ) -> tuple[float, re.Match[str], int]:
+        """The first line from index ``since`` on, so far or to come, that matches ``pattern`` (and
+        ``accept``): its arrival time, the match, and the index after it.
 
         Args:
             pattern: regular expression.
             timeout_s: longest wait [s, wall].
             stream: ``"out"``, ``"err"`` or None for both.
+            since: the first line index to look at.
+            accept: a further test of the match.
 
         Raises:
             ChildError: no such line within ``timeout_s``, or the process ended without one.
         """
         regex = re.compile(pattern)
         deadline = time.monotonic() + timeout_s
-        seen = 0
+        seen = since
         with self._cond:
             while True:
-                for t, label, text in self.lines[seen:]:
-                    if (stream is None or label == stream) and regex.search(text):
-                        return t, text
-                seen = len(self.lines)
+                for i in range(seen, len(self.lines)):
+                    t, label, text = self.lines[i]
+                    m = regex.search(text) if stream is None or label == stream else None
+                    if m is not None and (accept is None or accept(m)):
+                        return t, m, i + 1
+                seen = max(seen, len(self.lines))
                 remaining = deadline - time.monotonic()
                 readers_done = not any(r.is_alive() for r in self._readers)
                 if remaining <= 0 or (self._exited.is_set() and readers_done):
                     state = "exited" if self._exited.is_set() else "still running"
                     raise ChildError(
-                        f"{self.name} ({state}): no line matching {pattern!r} within {timeout_s:g} s; "
-                        f"output:\n{self.text()}"
+                        f"{self.name} ({state}): no line matching {pattern!r} after line {since} within "
+                        f"{timeout_s:g} s; output:\n{self.text()}"
                     )
                 self._cond.wait(min(remaining, 0.5))
+
+    def wait_line(self, pattern: str, timeout_s: float, stream: str | None = None) -> tuple[float, str]:
+        """The first line so far or to come that matches ``pattern`` (regex), with its arrival time
+        (:meth:`wait_match` from the first line).
+
+        Raises:
+            ChildError: no such line within ``timeout_s``, or the process ended without one.
+        """
+        t, m, _ = self.wait_match(pattern, timeout_s, stream=stream)
+        return t, m.string
 
     def wait_mark(self, mark: Mark, timeout_s: float) -> None:
         """Wait for ``mark`` (one of this child's marks) to be seen.

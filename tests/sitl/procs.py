@@ -1,5 +1,6 @@
 """Start the real plant and autopilot processes for integration tests, and watch their output.
 
+The processes are :class:`sitl.supervisor.Child` (the supervisor the tools and benchmarks use too).
 Every wait is for a condition with a timeout (a line on stderr, a process exit), never a fixed sleep.
 All sockets are on 127.0.0.1; the plant binds an ephemeral port and tells us which.
 """
@@ -9,93 +10,20 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
-import re
-import signal
-import subprocess
 import sys
-import threading
-import time
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 from autopilot import runtime
+from sitl.supervisor import Child
 
 PYTHON = sys.executable
 REPO = Path(__file__).resolve().parents[2]
 
 
-@dataclass
-class Proc:
-    """A child process whose stdout/stderr lines are collected with arrival times (monotonic)."""
-
-    popen: subprocess.Popen[str]
-    name: str
-    lines: list[tuple[float, str, str]] = field(default_factory=list)  # (t, stream, text)
-    cond: threading.Condition = field(default_factory=threading.Condition)
-
-    def _drain(self, stream: IO[str], label: str) -> None:
-        for line in stream:
-            with self.cond:
-                self.lines.append((time.monotonic(), label, line.rstrip("\n")))
-                self.cond.notify_all()
-        with self.cond:
-            self.cond.notify_all()
-
-    def start_readers(self) -> None:
-        assert self.popen.stdout is not None
-        assert self.popen.stderr is not None
-        for stream, label in ((self.popen.stdout, "out"), (self.popen.stderr, "err")):
-            threading.Thread(target=self._drain, args=(stream, label), daemon=True).start()
-
-    def wait_line(self, pattern: str, timeout_s: float, stream: str | None = None) -> tuple[float, str]:
-        """First collected line matching ``pattern`` (regex); raises AssertionError on timeout or exit."""
-        regex = re.compile(pattern)
-        deadline = time.monotonic() + timeout_s
-        seen = 0
-        with self.cond:
-            while True:
-                for t, label, text in self.lines[seen:]:
-                    if (stream is None or label == stream) and regex.search(text):
-                        return t, text
-                seen = len(self.lines)
-                remaining = deadline - time.monotonic()
-                if remaining <= 0 or (self.popen.poll() is not None and seen == len(self.lines)):
-                    # one last look after exit: readers may still be flushing
-                    if self.popen.poll() is not None and remaining > 0:
-                        self.cond.wait(min(0.5, remaining))
-                        if len(self.lines) > seen:
-                            continue
-                    raise AssertionError(f"{self.name}: no line matching {pattern!r}; output:\n{self.text()}")
-                self.cond.wait(remaining)
-
-    def text(self) -> str:
-        with self.cond:
-            return "\n".join(f"[{label}] {text}" for _, label, text in self.lines)
-
-    def wait(self, timeout_s: float) -> int:
-        return self.popen.wait(timeout=timeout_s)
-
-    def kill(self) -> None:
-        if self.popen.poll() is None:
-            self.popen.kill()
-            self.popen.wait(timeout=10)
-
-    def terminate(self) -> None:
-        if self.popen.poll() is None:
-            self.popen.send_signal(signal.SIGTERM)
-
-
-def spawn(args: list[str], name: str) -> Proc:
-    """Start ``python -m ...`` with unbuffered output."""
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    popen = subprocess.Popen(
-        [PYTHON, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO, env=env
-    )
-    proc = Proc(popen, name)
-    proc.start_readers()
-    return proc
+def spawn(args: list[str], name: str) -> Child:
+    """Start ``python args…`` from the repository root, its output collected by the shared supervisor."""
+    return Child(name, [PYTHON, *args], cwd=REPO)
 
 
 # Plant and autopilot share one CPU, as `sitl run` does in lockstep (autopilot.runtime explains why);
@@ -118,7 +46,9 @@ def wall_client_params(out_dir: Path) -> tuple[str, ...]:
     return ("--params", str(path))
 
 
-def start_plant(out_dir: Path, *extra: str, frame: str = "x", cpu: int | None = PAIR_CPU) -> tuple[Proc, int]:
+def start_plant(
+    out_dir: Path, *extra: str, frame: str = "x", cpu: int | None = PAIR_CPU
+) -> tuple[Child, int]:
     """Plant on an ephemeral port with truth log and summary in ``out_dir``; returns (process, port)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     pin = ("--cpu", str(cpu)) if cpu is not None else ()
@@ -146,7 +76,7 @@ def start_plant(out_dir: Path, *extra: str, frame: str = "x", cpu: int | None = 
 
 def start_autopilot(
     port: int, out_dir: Path, *extra: str, frame: str = "x", cpu: int | None = PAIR_CPU
-) -> Proc:
+) -> Child:
     """Autopilot talking to the plant at ``port``, logging into ``out_dir``; its ground links bind
     ephemeral ports unless ``extra`` says otherwise (tests must not collide with another SITL)."""
     pin = ("--cpu", str(cpu)) if cpu is not None else ()
@@ -179,7 +109,7 @@ def fly(
     plant_args: tuple[str, ...] = (),
     autopilot_args: tuple[str, ...] = (),
     timeout_s: float = 240.0,
-) -> tuple[Proc, Proc]:
+) -> tuple[Child, Child]:
     """Run plant + autopilot in lockstep until the autopilot's duration ends; both exit cleanly."""
     plant, port = start_plant(
         out_dir, "--seed", str(seed), "--duration", str(duration_s + 1.0), *plant_args, frame=frame
@@ -189,10 +119,10 @@ def fly(
             port, out_dir, "--script", script, "--duration", str(duration_s), *autopilot_args, frame=frame
         )
         try:
-            assert ap.wait(timeout_s) == 0, ap.text()
+            assert ap.exit_code(timeout_s) == 0, ap.text()
         finally:
             ap.kill()
-        assert plant.wait(60.0) == 0, plant.text()
+        assert plant.exit_code(60.0) == 0, plant.text()
     finally:
         plant.kill()
     return plant, ap

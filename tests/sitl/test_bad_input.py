@@ -33,7 +33,8 @@ from pymavlink.dialects.v10 import common as mavlink1
 from pymavlink.dialects.v20 import common as m2
 
 from autopilot.mavlink.codec import MavlinkCodec, MAVLinkMessage
-from tests.sitl.procs import Proc, start_autopilot, start_plant, wall_client_params
+from sitl.supervisor import Child
+from tests.sitl.procs import start_autopilot, start_plant, wall_client_params
 
 pytestmark = pytest.mark.sitl
 
@@ -362,8 +363,8 @@ def waypoint(
 
 @dataclass
 class Sitl:
-    plant: Proc
-    autopilot: Proc
+    plant: Child
+    autopilot: Child
     gcs: Gcs
     lat_e7: int
     lon_e7: int
@@ -373,7 +374,7 @@ class Sitl:
 
     def assert_unchanged(self) -> None:
         """Arming, mode and landed state as at the start, the vehicle's process alive."""
-        assert self.autopilot.popen.poll() is None, self.autopilot.text()
+        assert self.autopilot.running, self.autopilot.text()
         assert self.gcs.state() == self.baseline
 
 
@@ -1145,7 +1146,7 @@ def test_fuzzed_datagrams_leave_the_vehicle_answering_and_unchanged(sitl: Sitl) 
     now = gcs.param("MIS_TAKEOFF_ALT")
     assert struct.pack("<f", now.param_value) == struct.pack("<f", sitl.takeoff_alt.param_value)
     gcs.first(lambda m: m.get_type() == "HEARTBEAT", 2.0, "HEARTBEAT after the fuzz")
-    assert sitl.autopilot.popen.poll() is None
+    assert sitl.autopilot.running
     log = sitl.autopilot.text()
     assert "Traceback" not in log, log
     assert " failed on " not in log, log

@@ -17,7 +17,7 @@ def _figure(text: str, label: str) -> float:
 def test_demo_flies_the_survey_and_lands_home(tmp_path: Path) -> None:
     demo = spawn(["-m", "sitl.cli", "demo", "--log-dir", str(tmp_path)], "sitl demo")
     try:
-        assert demo.wait(300.0) == 0, demo.text()
+        assert demo.exit_code(300.0) == 0, demo.text()
     finally:
         demo.kill()
     text = demo.text()

@@ -6,12 +6,13 @@ from pathlib import Path
 
 import pytest
 
-from tests.sitl.procs import REPO, Proc, spawn, start_autopilot, start_plant
+from sitl.supervisor import Child
+from tests.sitl.procs import REPO, spawn, start_autopilot, start_plant
 
 pytestmark = pytest.mark.sitl
 
 
-def _vehicle(tmp_path: Path) -> tuple[Proc, Proc, int, int]:
+def _vehicle(tmp_path: Path) -> tuple[Child, Child, int, int]:
     plant, port = start_plant(tmp_path, "--speed-factor", "2")
     ap = start_autopilot(port, tmp_path, "--gcs-port", "0", "--api-port", "0")
     _, gcs = ap.wait_line(r"gcs link on 127\.0\.0\.1:\d+", 60.0)
@@ -50,7 +51,7 @@ def test_example_script_flies(tmp_path: Path, script: str, link: str, expected: 
     url = f"udpout://127.0.0.1:{api_port}" if link == "api" else f"udpout:127.0.0.1:{gcs_port}"
     example = spawn([str(REPO / "tools" / script), url], script)
     try:
-        assert example.wait(240.0) == 0, example.text()
+        assert example.exit_code(240.0) == 0, example.text()
         for text in expected:
             example.wait_line(text, 1.0, stream="out")
     finally:

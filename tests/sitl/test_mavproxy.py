@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import os
 import re
-import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -26,7 +25,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.sitl.procs import Proc, start_autopilot, start_plant, wall_client_params
+from sitl.supervisor import Child
+from tests.sitl.procs import start_autopilot, start_plant, wall_client_params
 
 pytestmark = pytest.mark.sitl
 
@@ -39,20 +39,16 @@ RELATIVE_ALT = re.compile(r"GLOBAL_POSITION_INT \{.*relative_alt : (-?\d+)")
 class MavProxy:
     """A MAVProxy process: write command lines, wait for the lines it prints after a given point."""
 
-    def __init__(self, proc: Proc) -> None:
+    def __init__(self, proc: Child) -> None:
         self.proc = proc
 
     def mark(self) -> int:
-        with self.proc.cond:
-            return len(self.proc.lines)
+        return self.proc.line_count
 
     def send(self, command: str) -> int:
         """Write one command line; returns the mark of the output that follows it."""
         since = self.mark()
-        stdin = self.proc.popen.stdin
-        assert stdin is not None
-        stdin.write(command + "\n")
-        stdin.flush()
+        assert self.proc.send_line(command), self.proc.text()
         return since
 
     def expect(
@@ -63,25 +59,7 @@ class MavProxy:
         accept: Callable[[re.Match[str]], bool] = lambda m: True,
     ) -> tuple[float, re.Match[str], int]:
         """First stdout line after ``since`` matching ``pattern`` (and ``accept``): (time, match, index)."""
-        regex = re.compile(pattern)
-        deadline = time.monotonic() + timeout_s
-        seen = since
-        with self.proc.cond:
-            while True:
-                for i in range(seen, len(self.proc.lines)):
-                    t, label, text = self.proc.lines[i]
-                    m = regex.search(text)
-                    if label == "out" and m is not None and accept(m):
-                        return t, m, i + 1
-                seen = len(self.proc.lines)
-                remaining = deadline - time.monotonic()
-                if remaining <= 0 or self.proc.popen.poll() is not None:
-                    tail = "\n".join(f"[{lb}] {tx}" for _, lb, tx in self.proc.lines[max(0, since - 20) :])
-                    raise AssertionError(
-                        f"MAVProxy printed no line matching {pattern!r} after line {since}; output from "
-                        f"line {max(0, since - 20)}:\n{tail}"
-                    )
-                self.proc.cond.wait(remaining)
+        return self.proc.wait_match(pattern, timeout_s, stream="out", since=since, accept=accept)
 
     def command(self, command: str, *patterns: str, timeout_s: float = 10.0) -> list[re.Match[str]]:
         """Send ``command``, then expect each of ``patterns`` in order after it."""
@@ -93,25 +71,14 @@ class MavProxy:
         return matches
 
     def close(self) -> None:
-        """EOF on stdin (MAVProxy exits), then kill whatever is left."""
-        stdin = self.proc.popen.stdin
-        try:
-            if stdin is not None:
-                stdin.close()
-        except OSError:
-            pass
-        try:
-            self.proc.wait(5.0)
-        except subprocess.TimeoutExpired:
-            pass
-        finally:
-            self.proc.kill()
+        """EOF on stdin (MAVProxy exits), then SIGTERM/SIGKILL whatever is left."""
+        self.proc.stop(timeout_s=5.0)
 
 
 @dataclass
 class Session:
-    plant: Proc
-    autopilot: Proc
+    plant: Child
+    autopilot: Child
     mavproxy: MavProxy
 
 
@@ -127,20 +94,9 @@ def start_mavproxy(gcs_port: int, tmp_path: Path) -> MavProxy:
         f"--state-basedir={state}",
         "--aircraft=vehicle",
     ]
-    env = dict(os.environ, HOME=str(tmp_path), PYTHONUNBUFFERED="1")
+    env = dict(os.environ, HOME=str(tmp_path))
     env.pop("DISPLAY", None)
-    popen = subprocess.Popen(
-        args,
-        stdin=subprocess.PIPE,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        cwd=state,
-        env=env,
-    )
-    proc = Proc(popen, "mavproxy")
-    proc.start_readers()
-    return MavProxy(proc)
+    return MavProxy(Child("mavproxy", args, cwd=state, env=env, stdin_pipe=True))
 
 
 @pytest.fixture
@@ -169,12 +125,7 @@ def session(tmp_path: Path) -> Iterator[Session]:
         for proc in procs:
             proc.terminate()
         for proc in procs:
-            try:
-                proc.wait(20.0)
-            except subprocess.TimeoutExpired:
-                pass
-            finally:
-                proc.kill()
+            proc.stop(timeout_s=20.0)
 
 
 def connect(mp: MavProxy) -> int:

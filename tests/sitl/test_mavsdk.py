@@ -18,15 +18,16 @@ from mavsdk.asyncio.plugins.offboard import Attitude, OffboardAsync, PositionNed
 from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
-from tests.sitl.procs import Proc, read_csv, start_autopilot, start_plant, wall_client_params
+from sitl.supervisor import Child
+from tests.sitl.procs import read_csv, start_autopilot, start_plant, wall_client_params
 
 pytestmark = pytest.mark.sitl
 
 
 @dataclass
 class Sitl:
-    plant: Proc
-    autopilot: Proc
+    plant: Child
+    autopilot: Child
     api_port: int
     out_dir: Path
 

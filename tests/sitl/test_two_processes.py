@@ -200,11 +200,11 @@ def test_killed_plant_is_detected_within_200ms(tmp_path: Path) -> None:
     try:
         plant.wait_line(r"controller at", 30.0)
         ap.wait_line(r"status t=\S+ s armed pos_enu=\(\S+, \S+, [12]\.", 30.0)  # airborne, climbing
-        plant.popen.send_signal(signal.SIGKILL)
+        plant.signal(signal.SIGKILL)
         t_kill = time.monotonic()
         t_line, line = ap.wait_line(r"simulator lost", 5.0)
         assert t_line - t_kill <= 0.2, f"{line} after {1000 * (t_line - t_kill):.0f} ms"
-        assert ap.popen.poll() is None  # reported, not crashed
+        assert ap.running  # reported, not crashed
     finally:
         ap.kill()
         plant.kill()
@@ -232,8 +232,8 @@ def test_malformed_datagrams_are_dropped_and_counted(tmp_path: Path) -> None:
                 sock.sendto(junk, ("127.0.0.1", ap_port))
         finally:
             sock.close()
-        assert ap.wait(60.0) == 0
-        assert plant.wait(60.0) == 0
+        assert ap.exit_code(60.0) == 0
+        assert plant.exit_code(60.0) == 0
     finally:
         ap.kill()
         plant.kill()
@@ -260,9 +260,9 @@ def test_plant_survives_a_controller_restart(tmp_path: Path) -> None:
         plant.wait_line(r"no actuator message for 0\.5 s of wall time: rotors stopped", 5.0)
         second = start_autopilot(port, tmp_path / "ap2", "--script", "0:0,0,2", "--duration", "8")
         plant.wait_line(r"controller is back", 30.0)
-        assert second.wait(60.0) == 0, second.text()
+        assert second.exit_code(60.0) == 0, second.text()
         plant.terminate()
-        assert plant.wait(30.0) == 0
+        assert plant.exit_code(30.0) == 0
     finally:
         first.kill()
         if second is not None:
@@ -304,10 +304,10 @@ def test_sitl_run_stops_both_on_sigterm(tmp_path: Path) -> None:
         _, line = run.wait_line(r"^plant: 127\.0\.0\.1:\d+", 60.0, stream="out")
         port = int(line.split()[1].rsplit(":", 1)[1])
         run.wait_line(r"controller at", 30.0)
-        children = _children(run.popen.pid)
+        children = _children(run.pid)
         assert len(children) == 2
         run.terminate()
-        assert run.wait(30.0) == 0, run.text()
+        assert run.exit_code(30.0) == 0, run.text()
     finally:
         run.kill()
     for pid in children:
@@ -345,7 +345,7 @@ def test_sitl_run_busy_poll_flies_on_two_cpus(tmp_path: Path) -> None:
         run.wait_line(
             r"lockstep: plant on CPU \d+, autopilot on CPU \d+, both busy-polling", 60.0, stream="out"
         )
-        assert run.wait(120.0) == 0, run.text()
+        assert run.exit_code(120.0) == 0, run.text()
     finally:
         run.kill()
     truth = read_csv(tmp_path / "truth.csv")
@@ -396,7 +396,7 @@ def test_auto_placement_does_not_busy_poll_next_to_a_busy_process() -> None:
 def test_bad_command_lines_exit_2_with_a_message(args: list[str], message: str) -> None:
     proc = spawn(args, " ".join(args[:2]))
     try:
-        assert proc.wait(60.0) == 2
+        assert proc.exit_code(60.0) == 2
         proc.wait_line(re.escape(message), 5.0, stream="err")
     finally:
         proc.kill()

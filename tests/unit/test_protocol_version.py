@@ -33,7 +33,8 @@ from autopilot.mavlink.service import Address, Outgoing
 from autopilot.mavlink.vehicle import VehicleService
 from autopilot.nav.navigator import Navigator
 from autopilot.params import ParamStore
-from tests.sitl.procs import Proc, start_autopilot, start_plant
+from sitl.supervisor import Child
+from tests.sitl.procs import start_autopilot, start_plant
 
 NAN = math.nan
 CRC_EXTRA_C_HEADERS = 217  # MAVLINK_MSG_ID_PROTOCOL_VERSION_CRC in the official C library
@@ -405,8 +406,8 @@ class Gcs:
 
 @dataclass
 class Sitl:
-    plant: Proc
-    autopilot: Proc
+    plant: Child
+    autopilot: Child
     gcs: Gcs
 
 
@@ -452,14 +453,14 @@ def _check_sitl_reply(replies: list[tuple[MAVLinkMessage, bytes]], command: int)
 def test_real_vehicle_answers_request_protocol_version(sitl: Sitl) -> None:
     cmd = mavlink2.MAV_CMD_REQUEST_PROTOCOL_VERSION
     _check_sitl_reply(sitl.gcs.command(cmd, 1), cmd)
-    assert sitl.autopilot.popen.poll() is None, sitl.autopilot.text()
+    assert sitl.autopilot.running, sitl.autopilot.text()
 
 
 @pytest.mark.sitl
 def test_real_vehicle_answers_request_message_300(sitl: Sitl) -> None:
     cmd = mavlink2.MAV_CMD_REQUEST_MESSAGE
     _check_sitl_reply(sitl.gcs.command(cmd, 300, NAN, NAN, NAN, NAN, NAN, 0), cmd)
-    assert sitl.autopilot.popen.poll() is None, sitl.autopilot.text()
+    assert sitl.autopilot.running, sitl.autopilot.text()
 
 
 @pytest.mark.sitl
