@@ -7,53 +7,10 @@ Sources: the MAVLink mission protocol guide (``mavlink/mavlink-devguide`` ``en/s
 "the guide" below), what MAVSDK 4.1.0 does (``mavsdk-vehicle-interface.md`` §7, §12, and MAVSDK
 ``mavlink_mission_transfer_client.cpp``) and PX4 ``src/modules/mavlink/mavlink_mission.cpp``.
 
-Upload (GCS → vehicle):
-
-* ``MISSION_COUNT(n, type)`` → ``MISSION_REQUEST_INT(0)``. ``n > max_items`` → ``MISSION_ACK NO_SPACE``;
-  ``n == 0`` clears the plan (guide: "same effect as clearing") → ``ACCEPTED``; an unknown
-  ``mission_type`` → ``INVALID``.
-* Each ``MISSION_ITEM_INT(seq)`` is checked at once (:func:`~autopilot.nav.mission.validate_item`); a
-  bad one ends the upload with its ``MISSION_ACK`` code (``INVALID_PARAM5_X``, ``UNSUPPORTED_FRAME`` …)
-  and a STATUSTEXT naming item and reason. The next item is requested; after the last the whole plan
-  is checked again (:func:`~autopilot.nav.mission.validate_plan`: fence polygon structure) and stored
-  **atomically** by ``MissionStore.replace``, then answered ``ACCEPTED``. Any failure, timeout or cancel
-  leaves the stored plan untouched (guide: "A new mission should be fully uploaded and accepted before
-  the old mission is replaced").
-* Items are stored verbatim, frame as sent (``current``, ``autocontinue`` and NaN params included), so
-  a download returns the same field values.
-* Out of order: an item *ahead* of the expected one means the expected one was lost, so it is
-  re-requested at once (guide: "the expected item should be re-requested … the out-of-sequence item is
-  dropped"); a *repeat* of an item already stored is dropped silently (the request for the expected
-  one is already out and its timer runs — re-requesting on every duplicate would make each duplicate
-  breed another). A ``seq ≥ count`` can never become valid → ``MISSION_ACK INVALID_SEQUENCE`` (the
-  malformed-input dictionary, ``safety-and-security.md`` A6).
-* No item within ``timeout_us`` → the request is sent again, at most ``retries`` times; then the
-  upload is abandoned with ``MISSION_ACK OPERATION_CANCELLED`` (guide, "Canceling Operations") and a
-  STATUSTEXT. With the defaults (0.5 s, 5 retries — MAVSDK's own values) that is 3 s after the last
-  item, inside the 5 s of A6.
-* ``MISSION_ITEM`` (39, float x/y) is accepted like PX4 does and the guide requires ("Protocol
-  implementations must also support MISSION_ITEM and MISSION_REQUEST in the same way"): global-frame
-  x/y in degrees become degE7 (rounded; float32 degrees resolve ~1 m), other x/y are rounded to int;
-  the item is then stored as the INT item it equals. A GCS that answers our ``MISSION_REQUEST_INT`` with
-  ``MISSION_ACK UNSUPPORTED`` is asked with ``MISSION_REQUEST`` instead (and back), as PX4 does; each
-  switch uses up one retry.
-* A ``MISSION_ACK`` from the uploading GCS (cancel, error) ends the upload, plan untouched. PX4 ignores
-  a cancel during upload; the guide says both sides return to idle, and so do we.
-* If our final ``ACCEPTED`` is lost the GCS sends the last item again; the same peer then gets
-  ``ACCEPTED`` again (as PX4), any other stray item gets ``MISSION_ACK ERROR`` ("no transfer").
-
-Download (vehicle → GCS):
-
-* ``MISSION_REQUEST_LIST(type)`` → ``MISSION_COUNT(n)``, sent again every ``timeout_us`` (at most
-  ``retries`` times) until the first item request. The plan is snapshotted at the request list, so an
-  upload finishing meanwhile does not tear a download in progress.
-* ``MISSION_REQUEST_INT(seq)`` → ``MISSION_ITEM_INT(seq)``; any seq < n may be asked any number of times
-  (QGC keeps several requests outstanding, repeats are retries). ``seq ≥ n`` →
-  ``MISSION_ACK INVALID_SEQUENCE``, download over.
-* ``MISSION_REQUEST`` (40, non-INT) is answered with ``MISSION_ITEM_INT`` too — the guide: "If
-  MISSION_REQUEST is received the system should instead respond with MISSION_ITEM_INT items". (PX4 would
-  fall back to float ``MISSION_ITEM``; MAVSDK never sends ``MISSION_REQUEST``.)
-* The GCS's ``MISSION_ACK`` ends it; so does silence for ``(retries + 1) × timeout_us``.
+Upload (GCS → vehicle): :mod:`autopilot.mavlink.mission_upload` (atomic: a failed, cancelled or
+timed-out upload leaves the stored plan untouched). Download (vehicle → GCS):
+:mod:`autopilot.mavlink.mission_download`. Items on the wire:
+:mod:`autopilot.mavlink.mission_items` (stored verbatim, so a download returns what the upload sent).
 
 Concurrency: one upload per plan type at a time. ``MISSION_COUNT`` (or ``MISSION_CLEAR_ALL``) for a
 type another peer is uploading → ``MISSION_ACK DENIED``; from the same peer it restarts the upload (a
@@ -87,30 +44,22 @@ peer. STATUSTEXTs from this service are limited to 10 per second.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
-from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.mavlink.codec import MavlinkCodec, MAVLinkMessage
+from autopilot.mavlink.mission_download import Downloads
+from autopilot.mavlink.mission_items import Peer
+from autopilot.mavlink.mission_upload import Uploads
 from autopilot.mavlink.service import Address, Outgoing
 from autopilot.nav.mission import (
-    GLOBAL_FRAMES,
     PLAN_TYPES,
-    TERRAIN_FRAMES,
-    MissionItem,
     MissionResult,
     MissionState,
     MissionStore,
     MissionType,
-    PlanRejectedError,
-    Rejection,
-    validate_item,
 )
-
-Peer = tuple[int, int]
-"""A MAVLink peer: (system id, component id)."""
 
 _Handler = Callable[[MAVLinkMessage, Peer, Address, int], list[Outgoing]]
 
@@ -119,85 +68,6 @@ NO_MISSION_TOTAL = 0xFFFF
 
 _STATUSTEXT_LEN = 50  # STATUSTEXT.text is char[50]
 _STATUSTEXT_MIN_GAP_US = 100_000  # at most 10 STATUSTEXT/s from this service (safety A7)
-_MAX_DOWNLOADS = 16  # concurrent downloads kept (one per peer and type); the least recent dropped beyond
-_INT32_MIN, _INT32_MAX = -(2**31), 2**31 - 1
-
-_PLAN_NAMES: dict[int, str] = {
-    MissionType.MISSION: "Mission",
-    MissionType.FENCE: "Fence",
-    MissionType.RALLY: "Rally",
-}
-
-
-@dataclass(slots=True)
-class _Upload:
-    """An upload in progress (one per plan type)."""
-
-    peer: Peer
-    address: Address
-    mission_type: int
-    count: int
-    items: list[MissionItem]
-    use_int: bool  # request with MISSION_REQUEST_INT (else MISSION_REQUEST)
-    deadline_us: int  # when the outstanding request is sent again
-    retries_left: int
-
-
-@dataclass(slots=True)
-class _Download:
-    """A download in progress (one per plan type and peer) with its snapshot of the plan."""
-
-    peer: Peer
-    address: Address
-    mission_type: int
-    items: tuple[MissionItem, ...]
-    requested: bool  # the first item request arrived: MISSION_COUNT is no longer sent again
-    deadline_us: int
-    retries_left: int
-
-
-def _to_int32(value: float) -> int | None:
-    """``value`` rounded to an int32, or None when it is not finite or out of range."""
-    if not math.isfinite(value):
-        return None
-    rounded = round(value)
-    return rounded if _INT32_MIN <= rounded <= _INT32_MAX else None
-
-
-def item_from_msg(msg: MAVLinkMessage) -> MissionItem | Rejection:
-    """The :class:`MissionItem` a MISSION_ITEM_INT or MISSION_ITEM carries.
-
-    MISSION_ITEM_INT is taken verbatim. MISSION_ITEM's float x/y become the INT representation (degrees
-    × 1e7 in global and terrain frames, rounded as-is otherwise); a NaN or out-of-int32 x/y gives the
-    ``INVALID_PARAM5_X`` / ``INVALID_PARAM6_Y`` rejection instead.
-    """
-    frame = int(msg.frame)
-    if msg.get_msgId() == mavlink2.MAVLINK_MSG_ID_MISSION_ITEM_INT:
-        x, y = int(msg.x), int(msg.y)
-    else:
-        scale = 1e7 if frame in GLOBAL_FRAMES or frame in TERRAIN_FRAMES else 1.0
-        x_int = _to_int32(float(msg.x) * scale)
-        y_int = _to_int32(float(msg.y) * scale)
-        if x_int is None:
-            return Rejection(MissionResult.INVALID_PARAM5_X, f"x {msg.x} not representable")
-        if y_int is None:
-            return Rejection(MissionResult.INVALID_PARAM6_Y, f"y {msg.y} not representable")
-        x, y = x_int, y_int
-    return MissionItem(
-        seq=int(msg.seq),
-        frame=frame,
-        command=int(msg.command),
-        current=int(msg.current),
-        autocontinue=int(msg.autocontinue),
-        param1=float(msg.param1),
-        param2=float(msg.param2),
-        param3=float(msg.param3),
-        param4=float(msg.param4),
-        x=x,
-        y=y,
-        z=float(msg.z),
-        mission_type=int(msg.mission_type),
-    )
 
 
 class MissionService:
@@ -214,22 +84,18 @@ class MissionService:
 
     __slots__ = (
         "_codec",
-        "_completed",
         "_component_id",
         "_current_interval_us",
         "_downloads",
         "_handlers",
-        "_max_items",
         "_mission_mode",
         "_mission_state",
         "_next_current_us",
         "_next_statustext_us",
         "_on_mission_changed",
         "_on_plan_changed",
-        "_retries",
         "_store",
         "_system_id",
-        "_timeout_us",
         "_uploads",
     )
 
@@ -271,27 +137,31 @@ class MissionService:
                 f"{timeout_us}, {retries}, {current_interval_us}"
             )
         self._store = store
+        self._downloads = Downloads(codec.mav, timeout_us, retries)
         self._codec = codec
         self._system_id = system_id
         self._component_id = component_id
-        self._max_items = max_items
-        self._timeout_us = timeout_us
-        self._retries = retries
         self._on_mission_changed = on_mission_changed
         self._on_plan_changed = on_plan_changed
         self._current_interval_us = current_interval_us
-        self._uploads: dict[int, _Upload] = {}
-        self._downloads: dict[tuple[int, Peer], _Download] = {}
-        # plan type → (peer, count, store generation) of the last finished upload, to re-ACK its last item
-        self._completed: dict[int, tuple[Peer, int, int]] = {}
+        self._uploads = Uploads(
+            store,
+            codec.mav,
+            self._downloads,
+            max_items=max_items,
+            timeout_us=timeout_us,
+            retries=retries,
+            plan_changed=self._plan_changed,
+            statustext=self._statustext,
+        )
         self._mission_state = MissionState.NOT_STARTED
         self._mission_mode = 0
         self._next_current_us: int | None = None  # None: the first poll sends MISSION_CURRENT
         self._next_statustext_us: int | None = None
         self._handlers: dict[int, _Handler] = {
-            mavlink2.MAVLINK_MSG_ID_MISSION_COUNT: self._on_count,
-            mavlink2.MAVLINK_MSG_ID_MISSION_ITEM_INT: self._on_item,
-            mavlink2.MAVLINK_MSG_ID_MISSION_ITEM: self._on_item,
+            mavlink2.MAVLINK_MSG_ID_MISSION_COUNT: self._uploads.count,
+            mavlink2.MAVLINK_MSG_ID_MISSION_ITEM_INT: self._uploads.item,
+            mavlink2.MAVLINK_MSG_ID_MISSION_ITEM: self._uploads.item,
             mavlink2.MAVLINK_MSG_ID_MISSION_REQUEST_LIST: self._on_request_list,
             mavlink2.MAVLINK_MSG_ID_MISSION_REQUEST_INT: self._on_request,
             mavlink2.MAVLINK_MSG_ID_MISSION_REQUEST: self._on_request,
@@ -315,28 +185,8 @@ class MissionService:
     def poll(self, now_us: int) -> list[Outgoing]:
         """Resend requests and counts that went unanswered, abandon dead transfers, stream MISSION_CURRENT."""
         out: list[Outgoing] = []
-        for mission_type, upload in list(self._uploads.items()):
-            if now_us < upload.deadline_us:
-                continue
-            if upload.retries_left > 0:
-                upload.retries_left -= 1
-                upload.deadline_us = now_us + self._timeout_us
-                out.append(self._request(upload))
-            else:
-                del self._uploads[mission_type]
-                out.append(
-                    self._ack(upload.peer, upload.address, MissionResult.OPERATION_CANCELLED, mission_type)
-                )
-                out += self._statustext(now_us, f"{_PLAN_NAMES[mission_type]} upload timed out")
-        for key, download in list(self._downloads.items()):
-            if now_us < download.deadline_us:
-                continue
-            if not download.requested and download.retries_left > 0:
-                download.retries_left -= 1
-                download.deadline_us = now_us + self._timeout_us
-                out.append(self._count(download))
-            else:
-                del self._downloads[key]
+        out += self._uploads.poll(now_us)
+        out += self._downloads.poll(now_us)
         if self._current_interval_us > 0 and (
             self._next_current_us is None or now_us >= self._next_current_us
         ):
@@ -352,7 +202,7 @@ class MissionService:
 
     def upload_in_progress(self, mission_type: int) -> bool:
         """True while a GCS is uploading a ``mission_type`` plan."""
-        return mission_type in self._uploads
+        return self._uploads.in_progress(mission_type)
 
     def mission_current(
         self, now_us: int, *, mission_state: int | None = None, mission_mode: int | None = None
@@ -399,41 +249,6 @@ class MissionService:
         msg = self._codec.mav.mission_ack_encode(peer[0], peer[1], int(result), mission_type)
         return Outgoing(msg, address)
 
-    def _request(self, upload: _Upload) -> Outgoing:
-        sysid, compid = upload.peer
-        seq = len(upload.items)
-        mav = self._codec.mav
-        if upload.use_int:
-            msg = mav.mission_request_int_encode(sysid, compid, seq, upload.mission_type)
-        else:
-            msg = mav.mission_request_encode(sysid, compid, seq, upload.mission_type)
-        return Outgoing(msg, upload.address)
-
-    def _count(self, download: _Download) -> Outgoing:
-        sysid, compid = download.peer
-        msg = self._codec.mav.mission_count_encode(sysid, compid, len(download.items), download.mission_type)
-        return Outgoing(msg, download.address)
-
-    def _item(self, item: MissionItem, peer: Peer, address: Address) -> Outgoing:
-        msg = self._codec.mav.mission_item_int_encode(
-            peer[0],
-            peer[1],
-            item.seq,
-            item.frame,
-            item.command,
-            item.current,
-            item.autocontinue,
-            item.param1,
-            item.param2,
-            item.param3,
-            item.param4,
-            item.x,
-            item.y,
-            item.z,
-            item.mission_type,
-        )
-        return Outgoing(msg, address)
-
     def _statustext(
         self, now_us: int, text: str, severity: int = mavlink2.MAV_SEVERITY_WARNING
     ) -> list[Outgoing]:
@@ -464,106 +279,10 @@ class MissionService:
             self._on_plan_changed(mission_type)
         return out
 
-    def _reject(self, upload: _Upload, seq: int | None, rejection: Rejection, now_us: int) -> list[Outgoing]:
-        """End ``upload`` with ``rejection`` (the stored plan stays as it was)."""
-        self._uploads.pop(upload.mission_type, None)
-        where = _PLAN_NAMES[upload.mission_type] + (f" item {seq}" if seq is not None else "")
-        out = [self._ack(upload.peer, upload.address, rejection.result, upload.mission_type)]
-        return out + self._statustext(now_us, f"{where}: {rejection.detail}", mavlink2.MAV_SEVERITY_ERROR)
-
-    # --- upload ---
-
-    def _on_count(self, msg: MAVLinkMessage, peer: Peer, sender: Address, now_us: int) -> list[Outgoing]:
-        mission_type = int(msg.mission_type)
-        count = int(msg.count)
-        if mission_type not in PLAN_TYPES:
-            return [self._ack(peer, sender, MissionResult.INVALID, mission_type)]
-        busy = self._uploads.get(mission_type)
-        if busy is not None and busy.peer != peer:
-            return [self._ack(peer, sender, MissionResult.DENIED, mission_type)]
-        self._uploads.pop(mission_type, None)  # the same peer starts again
-        self._downloads.pop((mission_type, peer), None)  # the peer has moved on from reading
-        if count > self._max_items:
-            text = f"{_PLAN_NAMES[mission_type]} of {count} items: at most {self._max_items}"
-            return [
-                self._ack(peer, sender, MissionResult.NO_SPACE, mission_type),
-                *self._statustext(now_us, text),
-            ]
-        if count == 0:
-            self._store.clear(mission_type)
-            self._completed.pop(mission_type, None)
-            changed = self._plan_changed(mission_type, now_us)
-            return [self._ack(peer, sender, MissionResult.ACCEPTED, mission_type), *changed]
-        upload = _Upload(
-            peer=peer,
-            address=sender,
-            mission_type=mission_type,
-            count=count,
-            items=[],
-            use_int=True,
-            deadline_us=now_us + self._timeout_us,
-            retries_left=self._retries,
-        )
-        self._uploads[mission_type] = upload
-        return [self._request(upload)]
-
-    def _on_item(self, msg: MAVLinkMessage, peer: Peer, sender: Address, now_us: int) -> list[Outgoing]:
-        mission_type = int(msg.mission_type)
-        seq = int(msg.seq)
-        upload = self._uploads.get(mission_type)
-        if upload is None or upload.peer != peer:
-            done = self._completed.get(mission_type)
-            if mission_type in PLAN_TYPES and done == (peer, seq + 1, self._store.generation(mission_type)):
-                # the last item again: our ACCEPTED was lost on the way
-                return [self._ack(peer, sender, MissionResult.ACCEPTED, mission_type)]
-            return [self._ack(peer, sender, MissionResult.ERROR, mission_type)]
-        upload.address = sender
-        if seq >= upload.count:
-            beyond = Rejection(MissionResult.INVALID_SEQUENCE, f"seq beyond count {upload.count}")
-            return self._reject(upload, seq, beyond, now_us)
-        expected = len(upload.items)
-        if seq < expected:
-            return []  # a repeat of a stored item; the request for `expected` is already out
-        if seq > expected:
-            upload.deadline_us = now_us + self._timeout_us
-            return [self._request(upload)]  # `expected` was lost: ask for it again now
-        item = item_from_msg(msg)
-        if isinstance(item, Rejection):
-            return self._reject(upload, seq, item, now_us)
-        rejection = validate_item(item)
-        if rejection is not None:
-            return self._reject(upload, seq, rejection, now_us)
-        upload.items.append(item)
-        upload.retries_left = self._retries
-        upload.deadline_us = now_us + self._timeout_us
-        if len(upload.items) < upload.count:
-            return [self._request(upload)]
-        # complete: the store checks the plan as a whole (fence structure …) and swaps it in atomically
-        try:
-            self._store.replace(mission_type, upload.items)
-        except PlanRejectedError as refused:
-            return self._reject(upload, None, refused.rejection, now_us)
-        del self._uploads[mission_type]
-        self._completed[mission_type] = (peer, upload.count, self._store.generation(mission_type))
-        changed = self._plan_changed(mission_type, now_us)
-        return [self._ack(peer, sender, MissionResult.ACCEPTED, mission_type), *changed]
-
     def _on_ack(self, msg: MAVLinkMessage, peer: Peer, sender: Address, now_us: int) -> list[Outgoing]:
-        mission_type = int(msg.mission_type)
-        if self._downloads.pop((mission_type, peer), None) is not None:
+        if self._downloads.end(int(msg.mission_type), peer):
             return []  # the end of a download (accepted, or the GCS gave up)
-        upload = self._uploads.get(mission_type)
-        if upload is None or upload.peer != peer:
-            return []
-        if int(msg.type) == MissionResult.UNSUPPORTED and upload.retries_left > 0:
-            # the GCS cannot answer this kind of request: switch between MISSION_REQUEST(_INT)
-            upload.retries_left -= 1
-            upload.use_int = not upload.use_int
-            upload.address = sender
-            upload.deadline_us = now_us + self._timeout_us
-            return [self._request(upload)]
-        del self._uploads[mission_type]  # cancelled or failed on the GCS side: old plan kept
-        return []
+        return self._uploads.ack(msg, peer, sender, now_us)
 
     # --- download ---
 
@@ -573,39 +292,11 @@ class MissionService:
         mission_type = int(msg.mission_type)
         if mission_type not in PLAN_TYPES:
             return [self._ack(peer, sender, MissionResult.INVALID, mission_type)]
-        upload = self._uploads.get(mission_type)
-        if upload is not None and upload.peer == peer:
-            del self._uploads[mission_type]  # the peer gave up its own upload
-        key = (mission_type, peer)
-        self._downloads.pop(key, None)  # a repeated request restarts (and becomes the most recent)
-        download = _Download(
-            peer=peer,
-            address=sender,
-            mission_type=mission_type,
-            items=self._store.items(mission_type),
-            requested=False,
-            deadline_us=now_us + self._timeout_us,
-            retries_left=self._retries,
-        )
-        self._downloads[key] = download
-        while len(self._downloads) > _MAX_DOWNLOADS:
-            del self._downloads[next(iter(self._downloads))]
-        return [self._count(download)]
+        self._uploads.drop(mission_type, peer)  # the peer gave up its own upload
+        return [self._downloads.start(mission_type, peer, sender, self._store.items(mission_type), now_us)]
 
     def _on_request(self, msg: MAVLinkMessage, peer: Peer, sender: Address, now_us: int) -> list[Outgoing]:
-        mission_type = int(msg.mission_type)
-        seq = int(msg.seq)
-        key = (mission_type, peer)
-        download = self._downloads.get(key)
-        if download is None:
-            return []  # no download: ignored, as PX4 (some OSDs send stray requests)
-        download.address = sender
-        download.requested = True
-        download.deadline_us = now_us + (self._retries + 1) * self._timeout_us
-        if seq >= len(download.items):
-            del self._downloads[key]
-            return [self._ack(peer, sender, MissionResult.INVALID_SEQUENCE, mission_type)]
-        return [self._item(download.items[seq], peer, sender)]
+        return self._downloads.request(int(msg.mission_type), peer, sender, int(msg.seq), now_us)
 
     # --- clear, set current, partial lists ---
 
@@ -617,12 +308,11 @@ class MissionService:
             types = (mission_type,)
         else:
             return [self._ack(peer, sender, MissionResult.INVALID, mission_type)]
-        if any(t in self._uploads and self._uploads[t].peer != peer for t in types):
+        if self._uploads.held_by_other(types, peer):
             return [self._ack(peer, sender, MissionResult.DENIED, mission_type)]
         changed: list[Outgoing] = []
         for plan_type in types:
-            self._uploads.pop(plan_type, None)
-            self._completed.pop(plan_type, None)
+            self._uploads.drop(plan_type)
             self._store.clear(plan_type)
             changed += self._plan_changed(plan_type, now_us)
         return [self._ack(peer, sender, MissionResult.ACCEPTED, mission_type), *changed]
