@@ -40,7 +40,6 @@ from pymavlink.dialects.v20 import common as mavlink2
 from autopilot import runtime
 from autopilot.airframe import Vehicle
 from autopilot.clock import WallClock
-from autopilot.geodesy import LocalFrame
 from autopilot.mavlink.codec import MavlinkCodec, MAVLinkMessage
 from autopilot.mavlink.hil import (
     HIL_ACTUATOR_CONTROLS,
@@ -51,9 +50,10 @@ from autopilot.mavlink.hil import (
     pack_hil_gps,
     pack_hil_state_quaternion,
 )
-from autopilot.messages import ActuatorOutputs, GroundTruth
+from autopilot.messages import ActuatorOutputs
 from sitl.dynamics import FloatArray, Plant, PlantState, plant_array
 from sitl.sensors import Home, SensorNoise, SensorSuite
+from sitl.truth import TruthLog, ground_truth
 
 log = logging.getLogger("sitl.plant")
 
@@ -129,22 +129,6 @@ class _Link:
     waiting_for_us: int = -1
 
 
-def ground_truth(state: PlantState, frame: LocalFrame) -> GroundTruth:
-    """The true state as the simulator publishes it, geodetic about ``frame`` (the plant's home)."""
-    lat, lon, alt = frame.enu_to_geodetic(*state.pos_enu_m)
-    return GroundTruth(
-        timestamp_us=state.time_us,
-        lat_deg=lat,
-        lon_deg=lon,
-        alt_amsl_m=alt,
-        pos_enu_m=state.pos_enu_m,
-        vel_enu_m_s=state.vel_enu_m_s,
-        q_enu_flu=state.q_enu_flu,
-        rate_flu_rad_s=state.rate_flu_rad_s,
-        accel_flu_m_s2=state.specific_force_flu_m_s2,
-    )
-
-
 def _expire(fut: asyncio.Future[None]) -> None:
     if not fut.done():
         fut.set_exception(TimeoutError())
@@ -162,7 +146,7 @@ class PlantServer:
         self.state: PlantState = self.plant.initial_state()
         self._link = _Link()
         self._peer_known = asyncio.Event()
-        self._truth_rows: list[tuple[float, ...]] = []  # formatted only at exit: off the lockstep path
+        self.truth_log = TruthLog()
         self._stopping = False
         self.bound_port: int | None = None
         self._sock: socket.socket | None = None
@@ -352,7 +336,7 @@ class PlantServer:
             state = self.state
             self._send_truth(state)  # its sensors went out first, at the end of the previous step
             if cfg.truth_log is not None:
-                self._log_truth(state)  # after the publish: off the lockstep path
+                self.truth_log.record(state)  # after the publish: off the lockstep path
             yielded = False
             if cfg.busy_poll_us > 0 and controller_present and not answered.done():
                 # the event loop's turn comes now, while the controller computes, not between the
@@ -401,47 +385,21 @@ class PlantServer:
             self.state = made if made is not None else self.plant.state_of(y, t_us)
             if factor == 0.0 and not yielded:
                 await asyncio.sleep(0)  # let the receive callbacks run between steps
-        rows = self._truth_rows
-        if cfg.truth_log is not None and (not rows or rows[-1][0] != self.state.time_us):
-            self._log_truth(self.state)  # the state after the last step, never published
-
-    def _log_truth(self, state: PlantState) -> None:
-        self._truth_rows.append(
-            (state.time_us, *state.pos_enu_m, *state.vel_enu_m_s, *state.q_enu_flu, *state.rate_flu_rad_s)
-        )
+        if cfg.truth_log is not None and self.truth_log.last_time_us != self.state.time_us:
+            self.truth_log.record(self.state)  # the state after the last step, never published
 
     def _write_outputs(self) -> None:
-        cfg = self.config
+        cfg, stats, counters = self.config, self.codec.stats, self.counters
         if cfg.truth_log is not None:
-            header = ",".join(
-                (
-                    "time_us",
-                    "x_enu_m",
-                    "y_enu_m",
-                    "z_enu_m",
-                    "vx_enu_m_s",
-                    "vy_enu_m_s",
-                    "vz_enu_m_s",
-                    "qw",
-                    "qx",
-                    "qy",
-                    "qz",
-                    "p_rad_s",
-                    "q_rad_s",
-                    "r_rad_s",
-                )
-            )
-            rows = "\n".join(",".join(map(repr, row)) for row in self._truth_rows)
-            cfg.truth_log.write_text(header + "\n" + rows + "\n", encoding="utf-8")
+            self.truth_log.write(cfg.truth_log)
         if cfg.summary_json is not None:
-            stats = self.codec.stats
             summary = {
-                "steps": self.counters.steps,
+                "steps": counters.steps,
                 "sim_time_s": self.state.time_us / 1e6,
-                "actuator_messages": self.counters.actuator_messages,
-                "lockstep_timeouts": self.counters.lockstep_timeouts,
-                "controller_losses": self.counters.controller_losses,
-                "stale_actuators": self.counters.stale_actuators,
+                "actuator_messages": counters.actuator_messages,
+                "lockstep_timeouts": counters.lockstep_timeouts,
+                "controller_losses": counters.controller_losses,
+                "stale_actuators": counters.stale_actuators,
                 "datagrams_in": stats.datagrams_in,
                 "bad_datagrams": stats.bad_datagrams,
                 "bad_frames": stats.bad_frames,
@@ -450,11 +408,10 @@ class PlantServer:
                 "run_wall_s": self._run_cpu_wall_s[1],
             }
             cfg.summary_json.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-        stats = self.codec.stats
         log.info(
             "stopped at t=%.3f s after %d steps; datagrams in %d, bad %d",
             self.state.time_us / 1e6,
-            self.counters.steps,
+            counters.steps,
             stats.datagrams_in,
             stats.bad_datagrams,
         )

@@ -24,9 +24,9 @@ from autopilot.geodesy import LocalFrame
 from autopilot.messages import TrajectorySetpoint, VehicleState
 from autopilot.params import ParamStore
 from autopilot.rotation import quat_to_euler
-from sitl.bridge import ground_truth
 from sitl.dynamics import Plant, PlantState
 from sitl.sensors import DEFAULT_HOME
+from sitl.truth import ground_truth
 
 SetpointSchedule = Callable[[float], TrajectorySetpoint]
 
