@@ -57,7 +57,8 @@ _CRC = struct.Struct("<H")
 
 
 # pymavlink's CRC class calls fastcrc's native function when fastcrc is installed; calling that
-# function directly saves the class's per-call Python work (about 0.7 µs of 1 µs, twice per lockstep step)
+# function directly skips the class's per-call Python work, most of a checksum's cost, twice per
+# lockstep step
 _MCRF4XX: Any = getattr(mavlink2, "mcrf4xx", None)
 
 
@@ -73,7 +74,7 @@ class FastSpec:
     """Wire layout of one message type, read from pymavlink's generated class (nothing hand-typed).
 
     The simulator link moves four message types at 250 Hz; building and parsing pymavlink message
-    objects costs 10–25 µs each, a third of a 25×-real-time step budget. :meth:`MavlinkCodec.pack` and
+    objects would take a large share of a fast lockstep step. :meth:`MavlinkCodec.pack` and
     :meth:`MavlinkCodec.unpack` frame a payload with this layout directly: the same bytes as
     ``msg.pack`` (tests compare them byte for byte) at a fraction of the cost.
 
