@@ -39,38 +39,36 @@ read from ``/proc/<pid>/stat`` at the two marker lines (so start-up and log writ
 a process already be gone at the exit line, its whole-life ``os.wait4`` rusage is used instead and the
 figure is flagged with ``*``. 1.00 = one core fully busy.
 
-Every child is started with ``sys.executable`` from the repository root, bound to 127.0.0.1 (the plant
-with ``--port 0``; its ``plant listening on HOST:PORT`` line is awaited, no fixed sleeps), every wait has
-a timeout, and every child is terminated (SIGTERM, then SIGKILL) in ``finally``. The plant gets a
-``--duration`` 2 s beyond the autopilot's as a backstop and is stopped with SIGTERM once the autopilot
-has exited. The final true altitude (``truth_z_enu_m`` of the last flight.csv row) is shown as a sanity
-check that the vehicle was hovering.
+Children are run by ``sitl.supervisor``. Every child is started with ``sys.executable`` from the
+repository root, bound to 127.0.0.1 (the plant with ``--port 0``; its ``plant listening on HOST:PORT``
+line is awaited, no fixed sleeps), every wait has a timeout, and every child is terminated (SIGTERM,
+then SIGKILL) in ``finally``. The plant gets a ``--duration`` 2 s beyond the autopilot's as a backstop
+and is stopped with SIGTERM once the autopilot has exited. The final true altitude (``truth_z_enu_m``
+of the last flight.csv row) is shown as a sanity check that the vehicle was hovering.
 """
 
 from __future__ import annotations
 
 import argparse
-import collections
-import contextlib
 import gc
 import json
 import os
-import queue
+import re
 import signal
-import subprocess
 import sys
 import tempfile
-import threading
 import time
-from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from types import FrameType
-from typing import IO, Any
-
-from autopilot import runtime
+from typing import Any
 
 REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+from autopilot import runtime  # noqa: E402 - after the path set-up
+from sitl.supervisor import Child, ChildError, Mark, children, python_command  # noqa: E402
+
 TARGET_LOCKSTEP_X = 25.0  # simulated seconds per wall second
 TARGET_P99_US_250 = 300.0  # tick lateness p99 at 250 Hz in real time
 SCRIPT = "0:0,0,10"
@@ -78,6 +76,7 @@ START_MARK = "simulator link"
 END_MARK = "exit ("
 STARTUP_TIMEOUT_S = 60.0  # interpreter start + imports of one process
 STOP_TIMEOUT_S = 10.0  # SIGTERM → exit (the autopilot writes flight.csv on the way out)
+LINE_TIMEOUT_S = 5.0  # an exited child's last lines still in the pipe
 PLANT_MARGIN_S = 2.0  # the plant's --duration beyond the autopilot's
 _CLK_TCK = os.sysconf("SC_CLK_TCK")
 
@@ -94,132 +93,6 @@ def proc_cpu_s(pid: int) -> float | None:
         return None
     fields = text.rpartition(")")[2].split()  # fields[0] is field 3 (state); utime/stime are 14/15
     return (int(fields[11]) + int(fields[12])) / _CLK_TCK
-
-
-@dataclass(slots=True)
-class Mark:
-    """A stderr line seen: when, and the CPU seconds of the watched processes at that moment."""
-
-    text: str
-    seen: threading.Event = field(default_factory=threading.Event)
-    t_s: float = 0.0
-    cpu_s: dict[str, float | None] = field(default_factory=dict)
-
-
-class Child:
-    """One child process: pipes drained by threads, reaped by ``os.wait4`` in a thread (for rusage).
-
-    ``Popen.wait``/``poll`` are never called (they would race the reaper for the exit status); signals
-    go through a pidfd where the platform has one, so a reaped pid can never be hit by mistake.
-    """
-
-    def __init__(
-        self,
-        name: str,
-        cmd: list[str],
-        marks: dict[str, Mark] | None = None,
-        probe: Callable[[], dict[str, float | None]] | None = None,
-    ) -> None:
-        self.name = name
-        self.cmd = cmd
-        self.marks = marks or {}
-        self._probe = probe
-        self.stdout_lines: queue.Queue[str | None] = queue.Queue()
-        self.stderr_tail: collections.deque[str] = collections.deque(maxlen=40)
-        self.exited = threading.Event()
-        self.status: int | None = None
-        self.rusage_cpu_s: float | None = None
-        self.t_spawn_s = time.monotonic()
-        self.t_exit_s: float | None = None
-        self.popen = subprocess.Popen(
-            cmd,
-            cwd=REPO,
-            stdin=subprocess.DEVNULL,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            encoding="utf-8",
-            errors="replace",
-        )
-        self.pid = self.popen.pid
-        self._pidfd: int | None = None
-        with contextlib.suppress(AttributeError, OSError):
-            self._pidfd = os.pidfd_open(self.pid)
-        assert self.popen.stdout is not None
-        assert self.popen.stderr is not None
-        self._threads = [
-            threading.Thread(target=self._read_stdout, args=(self.popen.stdout,), daemon=True),
-            threading.Thread(target=self._read_stderr, args=(self.popen.stderr,), daemon=True),
-            threading.Thread(target=self._reap, daemon=True),
-        ]
-        for t in self._threads:
-            t.start()
-
-    def _read_stdout(self, stream: IO[str]) -> None:
-        for line in stream:
-            self.stdout_lines.put(line.rstrip("\n"))
-        self.stdout_lines.put(None)
-
-    def _read_stderr(self, stream: IO[str]) -> None:
-        for line in stream:
-            now = time.monotonic()
-            for mark in self.marks.values():
-                if not mark.seen.is_set() and mark.text in line:
-                    mark.t_s = now
-                    if self._probe is not None:
-                        mark.cpu_s = self._probe()
-                    mark.seen.set()
-            self.stderr_tail.append(line.rstrip("\n"))
-
-    def _reap(self) -> None:
-        _, status, usage = os.wait4(self.pid, 0)
-        self.t_exit_s = time.monotonic()
-        self.rusage_cpu_s = usage.ru_utime + usage.ru_stime
-        self.status = os.waitstatus_to_exitcode(status)
-        self.popen.returncode = self.status  # Popen must not try to reap it again
-        self.exited.set()
-
-    def signal(self, sig: signal.Signals) -> None:
-        """Send ``sig`` unless the process has already been reaped."""
-        if self.exited.is_set():
-            return
-        with contextlib.suppress(ProcessLookupError, OSError):
-            if self._pidfd is not None:
-                signal.pidfd_send_signal(self._pidfd, sig)
-            else:
-                os.kill(self.pid, sig)
-
-    def wait(self, timeout_s: float) -> bool:
-        """True once the process has exited (and was reaped) within ``timeout_s``."""
-        return self.exited.wait(timeout_s)
-
-    def stop(self) -> None:
-        """SIGTERM, then SIGKILL after ``STOP_TIMEOUT_S``; always returns with the process reaped."""
-        if not self.exited.is_set():
-            self.signal(signal.SIGTERM)
-            if not self.wait(STOP_TIMEOUT_S):
-                self.signal(signal.SIGKILL)
-                self.wait(STOP_TIMEOUT_S)
-        for t in self._threads:
-            t.join(1.0)
-        if self._pidfd is not None:
-            os.close(self._pidfd)
-            self._pidfd = None
-
-    def tail(self) -> str:
-        """The last stderr lines, indented, for error messages."""
-        return "\n".join(f"    [{self.name}] {line}" for line in self.stderr_tail)
-
-
-@contextlib.contextmanager
-def children() -> Iterator[list[Child]]:
-    """A list to put children in; every one of them is stopped on the way out, whatever happens."""
-    kids: list[Child] = []
-    try:
-        yield kids
-    finally:
-        for kid in reversed(kids):
-            kid.stop()
 
 
 @dataclass(frozen=True, slots=True)
@@ -320,25 +193,11 @@ def run_pair(
     log_dir.mkdir(parents=True, exist_ok=True)
     plant_json = log_dir / "plant.json"
     step_us = round(1e6 / rate_hz) if realtime else 4000
-    plant_cmd = [
-        sys.executable,
-        "-m",
-        "sitl.cli",
-        "plant",
-        "--frame",
-        frame,
-        "--port",
-        "0",
-        "--speed-factor",
-        "1" if realtime else "0",
-        "--step-us",
-        str(step_us),
-        "--duration",
-        f"{duration_s + PLANT_MARGIN_S:g}",
-        "--summary-json",
-        str(plant_json),
-        *(setup.args("plant") if setup is not None else []),
-    ]
+    plant_cmd = python_command(
+        "sitl.cli", "plant", "--frame", frame, "--port", "0", "--speed-factor", "1" if realtime else "0",
+        "--step-us", str(step_us), "--duration", f"{duration_s + PLANT_MARGIN_S:g}",
+        "--summary-json", str(plant_json), *(setup.args("plant") if setup is not None else []),
+    )  # fmt: skip
     ap_params: list[str] = []
     if setup is not None and setup.params_toml:
         (log_dir / "params.toml").write_text(setup.params_toml, encoding="utf-8")
@@ -346,46 +205,33 @@ def run_pair(
     flight_timeout_s = 30.0 + (1.5 * duration_s if realtime else 3.0 * duration_s)
     steal0, t0 = runtime.host_steal_s(), time.monotonic()
     with children() as kids:
-        plant = Child("plant", plant_cmd)
+        plant = Child("plant", plant_cmd, cwd=REPO)
         kids.append(plant)
-        try:
-            first = plant.stdout_lines.get(timeout=STARTUP_TIMEOUT_S)
-        except queue.Empty:
-            raise BenchError(f"plant: no 'listening' line within {STARTUP_TIMEOUT_S:g} s") from None
-        if first is None or not first.startswith("plant listening on "):
+        try:  # a pattern matching anything: the first line on stdout
+            _, first = plant.wait_line("", STARTUP_TIMEOUT_S, stream="out")
+        except ChildError:
+            raise BenchError(
+                f"plant: no 'listening' line within {STARTUP_TIMEOUT_S:g} s\n{plant.tail()}"
+            ) from None
+        if not first.startswith("plant listening on "):
             plant.wait(STOP_TIMEOUT_S)
             raise BenchError(f"plant: unexpected first line {first!r}\n{plant.tail()}")
         endpoint = first.removeprefix("plant listening on ").strip()
         if not endpoint.startswith("127.0.0.1:"):
             raise BenchError(f"plant bound {endpoint}, not 127.0.0.1")
-        ap_cmd = [
-            sys.executable,
-            "-m",
-            "autopilot.cli",
-            "--frame",
-            frame,
-            "--sim",
-            endpoint,
-            "--script",
-            SCRIPT,
-            "--clock",
-            "wall" if realtime else "lockstep",
-            "--rate",
-            str(rate_hz),
-            "--duration",
-            f"{duration_s:g}",
-            "--log-dir",
-            str(log_dir),
-            *(setup.args("autopilot") if setup is not None else []),
-            *ap_params,
-        ]
+        ap_cmd = python_command(
+            "autopilot.cli", "--frame", frame, "--sim", endpoint, "--script", SCRIPT,
+            "--clock", "wall" if realtime else "lockstep", "--rate", str(rate_hz),
+            "--duration", f"{duration_s:g}", "--log-dir", str(log_dir),
+            *(setup.args("autopilot") if setup is not None else []), *ap_params,
+        )  # fmt: skip
         pids: dict[str, int] = {"plant": plant.pid}
 
-        def probe() -> dict[str, float | None]:
+        def probe() -> dict[str, float | None]:  # in the reader thread, as the line arrives
             return {name: proc_cpu_s(pid) for name, pid in pids.items()}
 
-        start, end = Mark(START_MARK), Mark(END_MARK)
-        autopilot = Child("autopilot", ap_cmd, {"start": start, "end": end}, probe)
+        start, end = Mark(re.escape(START_MARK), sample=probe), Mark(re.escape(END_MARK), sample=probe)
+        autopilot = Child("autopilot", ap_cmd, cwd=REPO, marks=(start, end))
         pids["autopilot"] = autopilot.pid
         kids.append(autopilot)
         if not autopilot.wait(STARTUP_TIMEOUT_S + flight_timeout_s):
@@ -393,14 +239,20 @@ def run_pair(
                 f"autopilot still running after {STARTUP_TIMEOUT_S + flight_timeout_s:g} s\n"
                 f"{autopilot.tail()}\n{plant.tail()}"
             )
-        if autopilot.status != 0 or not (start.seen.is_set() and end.seen.is_set()):
+        with_marks = True
+        try:  # the lines may still be in the pipe
+            autopilot.wait_mark(start, LINE_TIMEOUT_S)
+            autopilot.wait_mark(end, LINE_TIMEOUT_S)
+        except ChildError:
+            with_marks = False
+        if autopilot.returncode != 0 or not with_marks:
             raise BenchError(
-                f"autopilot exited with status {autopilot.status} "
+                f"autopilot exited with status {autopilot.returncode} "
                 f"(start line seen: {start.seen.is_set()}, exit line seen: {end.seen.is_set()})\n"
                 f"{autopilot.tail()}\n{plant.tail()}"
             )
         summary = _read_json(log_dir / "summary.json", autopilot)
-        plant.signal(signal.SIGTERM)
+        plant.terminate()
         if not plant.wait(STOP_TIMEOUT_S):
             raise BenchError(f"plant ignored SIGTERM for {STOP_TIMEOUT_S:g} s\n{plant.tail()}")
         plant_summary = _read_json(plant_json, plant)
@@ -408,7 +260,7 @@ def run_pair(
     wall_s = end.t_s - start.t_s
 
     def cpu(kid: Child) -> tuple[float, bool]:
-        c0, c1 = start.cpu_s.get(kid.name), end.cpu_s.get(kid.name)
+        c0, c1 = start.sampled.get(kid.name), end.sampled.get(kid.name)
         if c0 is not None and c1 is not None:
             return (c1 - c0) / wall_s, False
         life = (kid.t_exit_s or 0.0) - kid.t_spawn_s
@@ -568,7 +420,7 @@ def main(argv: list[str] | None = None) -> int:
                 for case in cases
             ]
             floor_health, floor_cpu, floor_margin = timer_floor(250, rt_s)
-    except BenchError as exc:
+    except (BenchError, ChildError) as exc:
         print(f"bench_sitl: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

@@ -55,10 +55,10 @@ The links' configured outputs (``--gcs-remote``/``--api-remote``, by default 127
 disturbs whatever else on the host listens at the PX4 default ports; the datagrams they receive per
 second show that the streams ran. Tlogs are written as the autopilot does by default with ``--log-dir``.
 
-Every child is started with ``sys.executable`` from the repository root, every wait is bounded (no
-fixed sleeps for synchronisation), and every child is stopped (stdin closed, SIGTERM, SIGKILL) in
-``finally``. The target is printed next to each figure: the 250 Hz loop's p99 lateness must stay at
-or below 500 µs with telemetry load.
+Children are run by ``sitl.supervisor``. Every child is started with ``sys.executable`` from the
+repository root, every wait is bounded (no fixed sleeps for synchronisation), and every child is
+stopped (stdin closed, SIGTERM, SIGKILL) in ``finally``. The target is printed next to each figure:
+the 250 Hz loop's p99 lateness must stay at or below 500 µs with telemetry load.
 """
 
 from __future__ import annotations
@@ -70,25 +70,27 @@ import contextlib
 import importlib.util
 import json
 import os
-import queue
 import re
 import selectors
 import signal
 import socket
-import subprocess
 import sys
 import tempfile
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
-from dataclasses import asdict, dataclass, field
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from types import FrameType
-from typing import IO, Any, cast
-
-from autopilot import runtime
+from typing import Any, cast
 
 REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+from autopilot import runtime  # noqa: E402 - after the path set-up
+from sitl.supervisor import Child, ChildError, Mark, children, python_command  # noqa: E402
+
+SCRIPT_PATH = Path(__file__).resolve()  # runs the clients
 RATE_HZ = 250
 STEP_US = 1_000_000 // RATE_HZ
 TARGET_P99_US = 500.0  # tick lateness p99 of the 250 Hz loop in real time, with telemetry load
@@ -100,6 +102,7 @@ CONNECT_TIMEOUT_S = 60.0  # a client: start-up + discovery of the autopilot
 PARAMS_TIMEOUT_S = 30.0  # MAVProxy's parameter download after it detected the vehicle
 LOOP_START_TIMEOUT_S = 10.0  # plant listening → its first HEARTBEAT from the autopilot (1 Hz)
 STOP_TIMEOUT_S = 10.0  # each step of stopping a child
+LINE_TIMEOUT_S = 5.0  # an exited child's last lines still in the pipe
 REPLY_TIMEOUT_S = 5.0  # the MAVSDK client answering a count request
 PLANT_MARGIN_S = 10.0  # the plant's --duration beyond the autopilot's
 OTHERS_WARN_CORES = 0.25  # foreign CPU load in a window above which the figures are flagged
@@ -208,170 +211,6 @@ def cpu_delta_s(t0: ProcTable, t1: ProcTable, pids: set[int]) -> float:
     return total
 
 
-# --- children ---------------------------------------------------------------------------------------
-
-
-@dataclass(slots=True)
-class Mark:
-    """An output line to watch for (``text`` is a regular expression): when it arrived, and the samples
-    taken at that moment."""
-
-    text: str
-    sampled: bool = False  # take the samples (``on_mark``) when the line arrives
-    seen: threading.Event = field(default_factory=threading.Event)
-    t_s: float = 0.0
-    line: str = ""
-    sample: dict[str, Any] = field(default_factory=dict)
-
-
-class Child:
-    """One child process with both output pipes drained by threads that stamp the watched lines.
-
-    ``on_mark`` runs in the reader thread right when a watched line arrives (so a CPU sample taken there
-    belongs to the same instant as the time stamp). Lines of stdout starting with ``reply_prefix`` are
-    collected as replies (the MAVSDK client's counts); ``stdout_lines`` gets every other stdout line.
-    """
-
-    def __init__(
-        self,
-        name: str,
-        cmd: list[str],
-        *,
-        marks: Sequence[Mark] = (),
-        on_mark: Callable[[Mark], None] | None = None,
-        stdin_pipe: bool = False,
-        cwd: Path = REPO,
-        env: dict[str, str] | None = None,
-        reply_prefix: str | None = None,
-    ) -> None:
-        self.name = name
-        self.cmd = cmd
-        self.marks = list(marks)
-        self._on_mark = on_mark
-        self._reply_prefix = reply_prefix
-        self.replies: queue.Queue[tuple[float, str]] = queue.Queue()
-        self.stdout_lines: queue.Queue[str | None] = queue.Queue()
-        self.tail_lines: collections.deque[str] = collections.deque(maxlen=40)
-        self._stdin_lock = threading.Lock()
-        self.popen = subprocess.Popen(
-            cmd,
-            cwd=cwd,
-            env=env,
-            stdin=subprocess.PIPE if stdin_pipe else subprocess.DEVNULL,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            encoding="utf-8",
-            errors="replace",
-        )
-        self.pid = self.popen.pid
-        assert self.popen.stdout is not None
-        assert self.popen.stderr is not None
-        self._threads = [
-            threading.Thread(target=self._read, args=(self.popen.stdout, True), daemon=True),
-            threading.Thread(target=self._read, args=(self.popen.stderr, False), daemon=True),
-        ]
-        for t in self._threads:
-            t.start()
-
-    def _read(self, stream: IO[str], is_stdout: bool) -> None:
-        for raw in stream:
-            now = time.monotonic()
-            line = raw.rstrip("\n")
-            for mark in self.marks:
-                if not mark.seen.is_set() and re.search(mark.text, line):
-                    mark.t_s, mark.line = now, line
-                    if mark.sampled and self._on_mark is not None:
-                        self._on_mark(mark)
-                    mark.seen.set()
-            if is_stdout and self._reply_prefix is not None and line.startswith(self._reply_prefix):
-                self.replies.put((now, line.removeprefix(self._reply_prefix)))
-                continue
-            if is_stdout:
-                self.stdout_lines.put(line)
-            self.tail_lines.append(line)
-        if is_stdout:
-            self.stdout_lines.put(None)
-
-    def running(self) -> bool:
-        """True while the process has not exited."""
-        return self.popen.poll() is None
-
-    def send_line(self, text: str) -> bool:
-        """Write one line to the child's stdin (False if it is closed or gone)."""
-        stdin = self.popen.stdin
-        if stdin is None:
-            return False
-        with self._stdin_lock, contextlib.suppress(OSError, ValueError):
-            stdin.write(text + "\n")
-            stdin.flush()
-            return True
-        return False
-
-    def close_stdin(self) -> None:
-        """Close the child's stdin (EOF: the clients end on it)."""
-        stdin = self.popen.stdin
-        if stdin is not None:
-            with self._stdin_lock, contextlib.suppress(OSError, ValueError):
-                stdin.close()
-
-    def wait(self, timeout_s: float) -> bool:
-        """True once the process has exited within ``timeout_s``."""
-        try:
-            self.popen.wait(timeout_s)
-        except subprocess.TimeoutExpired:
-            return False
-        return True
-
-    def wait_mark(self, mark: Mark, timeout_s: float) -> None:
-        """Wait for ``mark``; raise with the stderr tail on timeout or if the process exits first."""
-        deadline = time.monotonic() + timeout_s
-        while not mark.seen.wait(min(0.1, max(0.0, deadline - time.monotonic()))):
-            if not self.running():
-                for t in self._threads:  # the line may still be in the pipe
-                    t.join(1.0)
-                if mark.seen.is_set():
-                    return
-                raise BenchError(
-                    f"{self.name} exited with status {self.popen.returncode} before printing "
-                    f"{mark.text!r}\n{self.tail()}"
-                )
-            if time.monotonic() >= deadline:
-                raise BenchError(f"{self.name}: no {mark.text!r} within {timeout_s:g} s\n{self.tail()}")
-
-    def stop(self) -> None:
-        """Close stdin, then SIGTERM, then SIGKILL, each after a bounded wait; reaps the process."""
-        self.close_stdin()
-        if self.running() and not self.wait(1.0 if self.popen.stdin is not None else 0.0):
-            with contextlib.suppress(ProcessLookupError):
-                self.popen.send_signal(signal.SIGTERM)
-            if not self.wait(STOP_TIMEOUT_S):
-                with contextlib.suppress(ProcessLookupError):
-                    self.popen.kill()
-                self.wait(STOP_TIMEOUT_S)
-        for t in self._threads:
-            t.join(1.0)
-        for stream in (self.popen.stdout, self.popen.stderr):
-            if stream is not None:
-                with contextlib.suppress(OSError):
-                    stream.close()
-
-    def tail(self) -> str:
-        """The last output lines, indented, for error messages."""
-        return "\n".join(f"    [{self.name}] {line}" for line in self.tail_lines)
-
-
-@contextlib.contextmanager
-def children() -> Iterator[list[Child]]:
-    """A list to put children in; every one of them is stopped on the way out, whatever happens."""
-    kids: list[Child] = []
-    try:
-        yield kids
-    finally:
-        for kid in reversed(kids):
-            kid.stop()
-
-
 # --- output sinks -----------------------------------------------------------------------------------
 
 
@@ -460,6 +299,37 @@ def _read_json(path: Path, who: Child) -> dict[str, Any]:
     return data
 
 
+def mavproxy_available() -> bool:
+    """True if MAVProxy can be imported by ``sys.executable``."""
+    return importlib.util.find_spec("MAVProxy") is not None
+
+
+def autopilot_command(
+    case: str, frame: str, sim_port: int, duration_s: float, log_dir: Path, sinks: dict[str, int]
+) -> list[str]:
+    """``python -m autopilot.cli …`` of ``case`` (ground links on ephemeral ports, outputs to ``sinks``)."""
+    cmd = python_command(
+        "autopilot.cli", "--frame", frame, "--sim", f"127.0.0.1:{sim_port}", "--clock", "wall",
+        "--rate", str(RATE_HZ), "--script", SCRIPT, "--duration", f"{duration_s:g}",
+        "--log-dir", str(log_dir),
+    )  # fmt: skip
+    if case == "no-links":
+        return [*cmd, "--no-mavlink"]
+    return [
+        *cmd, "--gcs-port", "0", "--api-port", "0",
+        "--gcs-remote", f"127.0.0.1:{sinks['gcs']}", "--api-remote", f"127.0.0.1:{sinks['api']}",
+    ]  # fmt: skip
+
+
+def plant_command(frame: str, sim_port: int, duration_s: float, summary_json: Path) -> list[str]:
+    """``python -m sitl.cli plant …`` in real time on ``sim_port``."""
+    return python_command(
+        "sitl.cli", "plant", "--frame", frame, "--port", str(sim_port), "--speed-factor", "1",
+        "--step-us", str(STEP_US), "--duration", f"{duration_s + PLANT_MARGIN_S:g}",
+        "--summary-json", str(summary_json),
+    )  # fmt: skip
+
+
 def _link_port(autopilot: Child, mark: Mark, name: str) -> int:
     autopilot.wait_mark(mark, STARTUP_TIMEOUT_S)
     # "<name> link on 127.0.0.1:PORT, outputs ..."
@@ -470,9 +340,10 @@ def _link_port(autopilot: Child, mark: Mark, name: str) -> int:
     return int(port)
 
 
-def mavproxy_available() -> bool:
-    """True if MAVProxy can be imported by ``sys.executable``."""
-    return importlib.util.find_spec("MAVProxy") is not None
+def _client(kind: str, port: int, marks: Sequence[Mark], cwd: Path, **env: str) -> Child:
+    """This script run as its client ``--mavsdk-client`` or ``--gcs-client`` (stdin a pipe, EOF ends it)."""
+    cmd = [sys.executable, str(SCRIPT_PATH), f"--{kind}-client", str(port)]
+    return Child(kind, cmd, cwd=cwd, env=dict(os.environ, **env), stdin_pipe=True, marks=marks)
 
 
 def run_case(case: str, frame: str, duration_s: float, workdir: Path) -> CaseResult:
@@ -485,43 +356,21 @@ def run_case(case: str, frame: str, duration_s: float, workdir: Path) -> CaseRes
     pids: dict[str, int] = {}
     mavsdk: Child | None = None
 
-    def probe(mark: Mark) -> None:
-        mark.sample = {"procs": proc_table(), "sinks": dict(sinks.counts), "steal": runtime.host_steal_s()}
+    def probe(tag: str) -> dict[str, Any]:  # in the reader thread, as the line arrives
+        sample = {"procs": proc_table(), "sinks": dict(sinks.counts), "steal": runtime.host_steal_s()}
         if mavsdk is not None:
-            mavsdk.send_line("counts")
+            mavsdk.send_line(tag)  # it answers "counts <tag> {...}"
+        return sample
 
-    ap_cmd = [
-        sys.executable,
-        "-m",
-        "autopilot.cli",
-        "--frame",
-        frame,
-        "--sim",
-        f"127.0.0.1:{sim_port}",
-        "--clock",
-        "wall",
-        "--rate",
-        str(RATE_HZ),
-        "--script",
-        SCRIPT,
-        "--duration",
-        f"{duration_s:g}",
-        "--log-dir",
-        str(log_dir),
-    ]
-    if case == "no-links":
-        ap_cmd.append("--no-mavlink")
-    else:
-        ap_cmd += ["--gcs-port", "0", "--api-port", "0"]
-        ap_cmd += ["--gcs-remote", f"127.0.0.1:{sinks.ports['gcs']}"]
-        ap_cmd += ["--api-remote", f"127.0.0.1:{sinks.ports['api']}"]
+    ap_cmd = autopilot_command(case, frame, sim_port, duration_s, log_dir, sinks.ports)
     mavproxy_kind = "-"
     params_seen = False
     try:
         with children() as kids:
             gcs_mark, api_mark = Mark("gcs link on "), Mark("api link on ")
-            end = Mark(re.escape(END_MARK), sampled=True)
-            autopilot = Child("autopilot", ap_cmd, marks=(gcs_mark, api_mark, end), on_mark=probe)
+            end = Mark(re.escape(END_MARK), sample=lambda: probe("end"))
+            marks = (gcs_mark, api_mark, end)
+            autopilot = Child("autopilot", ap_cmd, cwd=REPO, marks=marks)
             kids.append(autopilot)
             pids["autopilot"] = autopilot.pid
             if case != "no-links":
@@ -529,17 +378,10 @@ def run_case(case: str, frame: str, duration_s: float, workdir: Path) -> CaseRes
                 api_port = _link_port(autopilot, api_mark, "api")
 
             pending: list[tuple[Child, Mark, float]] = []
-            detected: Mark | None = None
             params: Mark | None = None
             if case in ("mavsdk", "mavsdk+mavproxy"):
                 ready = Mark("mavsdk-client connected")
-                mavsdk = Child(
-                    "mavsdk",
-                    [sys.executable, str(Path(__file__).resolve()), "--mavsdk-client", str(api_port)],
-                    marks=(ready,),
-                    stdin_pipe=True,
-                    reply_prefix="counts ",
-                )
+                mavsdk = _client("mavsdk", api_port, (ready,), REPO)
                 kids.append(mavsdk)
                 pids["mavsdk"] = mavsdk.pid
                 pending.append((mavsdk, ready, CONNECT_TIMEOUT_S))
@@ -550,20 +392,17 @@ def run_case(case: str, frame: str, duration_s: float, workdir: Path) -> CaseRes
                 if mavproxy_available():
                     mavproxy_kind = "MAVProxy"
                     params = Mark(r"Received \d+ parameters")  # also "... (ftp)"
-                    mp_cmd = [
-                        sys.executable,
-                        "-m",
+                    mp_cmd = python_command(
                         "MAVProxy.mavproxy",
                         f"--master=udpout:127.0.0.1:{gcs_port}",
                         f"--state-basedir={mp_dir}",
-                    ]
-                    marks: tuple[Mark, ...] = (detected, params)
+                    )
+                    env = dict(os.environ, HOME=str(mp_dir))
+                    mp_marks = (detected, params)
+                    mavproxy = Child("mavproxy", mp_cmd, cwd=mp_dir, env=env, stdin_pipe=True, marks=mp_marks)
                 else:
                     mavproxy_kind = "pymavlink stand-in"
-                    mp_cmd = [sys.executable, str(Path(__file__).resolve()), "--gcs-client", str(gcs_port)]
-                    marks = (detected,)
-                env = dict(os.environ, HOME=str(mp_dir))
-                mavproxy = Child("mavproxy", mp_cmd, marks=marks, stdin_pipe=True, cwd=mp_dir, env=env)
+                    mavproxy = _client("gcs", gcs_port, (detected,), mp_dir, HOME=str(mp_dir))
                 kids.append(mavproxy)
                 pids["mavproxy"] = mavproxy.pid
                 pending.append((mavproxy, detected, CONNECT_TIMEOUT_S))
@@ -572,35 +411,20 @@ def run_case(case: str, frame: str, duration_s: float, workdir: Path) -> CaseRes
             for kid, mark, timeout_s in pending:  # started together, waited for in turn
                 kid.wait_mark(mark, timeout_s)
             params_seen = params is not None and params.seen.is_set()
-            if not autopilot.running():
+            if not autopilot.running:
                 raise BenchError(f"autopilot exited during the clients' start-up\n{autopilot.tail()}")
 
-            start = Mark(re.escape(START_MARK), sampled=True)
-            plant_cmd = [
-                sys.executable,
-                "-m",
-                "sitl.cli",
-                "plant",
-                "--frame",
-                frame,
-                "--port",
-                str(sim_port),
-                "--speed-factor",
-                "1",
-                "--step-us",
-                str(STEP_US),
-                "--duration",
-                f"{duration_s + PLANT_MARGIN_S:g}",
-                "--summary-json",
-                str(plant_json),
-            ]
-            plant = Child("plant", plant_cmd, marks=(start,), on_mark=probe)
+            start = Mark(re.escape(START_MARK), sample=lambda: probe("start"))
+            plant_cmd = plant_command(frame, sim_port, duration_s, plant_json)
+            plant = Child("plant", plant_cmd, cwd=REPO, marks=(start,))
             kids.append(plant)
             pids["plant"] = plant.pid
-            try:
-                first = plant.stdout_lines.get(timeout=STARTUP_TIMEOUT_S)
-            except queue.Empty:
-                raise BenchError(f"plant: no 'listening' line within {STARTUP_TIMEOUT_S:g} s") from None
+            try:  # a pattern matching anything: the first line on stdout
+                _, first = plant.wait_line("", STARTUP_TIMEOUT_S, stream="out")
+            except ChildError:
+                raise BenchError(
+                    f"plant: no 'listening' line within {STARTUP_TIMEOUT_S:g} s\n{plant.tail()}"
+                ) from None
             if first != f"plant listening on 127.0.0.1:{sim_port}":
                 plant.wait(STOP_TIMEOUT_S)
                 raise BenchError(f"plant: unexpected first line {first!r}\n{plant.tail()}")
@@ -612,9 +436,11 @@ def run_case(case: str, frame: str, duration_s: float, workdir: Path) -> CaseRes
                     f"autopilot still running {flight_timeout_s:g} s after the plant started\n"
                     f"{autopilot.tail()}\n{plant.tail()}"
                 )
-            if autopilot.popen.returncode != 0 or not end.seen.is_set():
+            with contextlib.suppress(ChildError):  # the line may still be in the pipe
+                autopilot.wait_mark(end, LINE_TIMEOUT_S)
+            if autopilot.returncode != 0 or not end.seen.is_set():
                 raise BenchError(
-                    f"autopilot exited with status {autopilot.popen.returncode} "
+                    f"autopilot exited with status {autopilot.returncode} "
                     f"(exit line seen: {end.seen.is_set()})\n{autopilot.tail()}\n{plant.tail()}"
                 )
             summary = _read_json(log_dir / "summary.json", autopilot)
@@ -622,9 +448,9 @@ def run_case(case: str, frame: str, duration_s: float, workdir: Path) -> CaseRes
             if mavsdk is not None:
                 rates = _mavsdk_rates(mavsdk)
             for kid in kids[1:]:
-                if not kid.running():
+                if not kid.running:
                     raise BenchError(f"{kid.name} exited during the window\n{kid.tail()}")
-            plant.popen.send_signal(signal.SIGTERM)
+            plant.terminate()
             if not plant.wait(STOP_TIMEOUT_S):
                 raise BenchError(f"plant ignored SIGTERM for {STOP_TIMEOUT_S:g} s\n{plant.tail()}")
             plant_summary = _read_json(plant_json, plant)
@@ -632,15 +458,14 @@ def run_case(case: str, frame: str, duration_s: float, workdir: Path) -> CaseRes
         sinks.close()
 
     wall_s = end.t_s - start.t_s
-    t0, t1 = start.sample["procs"], end.sample["procs"]
+    s0, s1 = start.sampled, end.sampled
+    t0, t1 = s0["procs"], s1["procs"]
     ours = {name: _tree(t1, pid) for name, pid in pids.items()} | {"bench": {os.getpid()}}
-    cpu = {name: cpu_delta_s(t0, t1, tree) / wall_s for name, tree in ours.items()}
+    cpu = {name: cpu_delta_s(t0, t1, group) / wall_s for name, group in ours.items()}
     mine = set().union(*ours.values())
     cpu["others"] = cpu_delta_s(t0, t1, set(t1) - mine) / wall_s
-    cpu["steal"] = (end.sample["steal"] - start.sample["steal"]) / wall_s
-    sink_rates = {
-        name: (end.sample["sinks"][name] - start.sample["sinks"][name]) / wall_s for name in sinks.counts
-    }
+    cpu["steal"] = (s1["steal"] - s0["steal"]) / wall_s
+    sink_rates = {name: (s1["sinks"][name] - s0["sinks"][name]) / wall_s for name in sinks.counts}
     exit_reason = str(summary.get("exit_reason", "?"))
     if exit_reason != "duration reached":
         raise BenchError(f"autopilot exit reason {exit_reason!r}")
@@ -664,12 +489,12 @@ def run_case(case: str, frame: str, duration_s: float, workdir: Path) -> CaseRes
 def _mavsdk_rates(mavsdk: Child) -> dict[str, float]:
     """Messages per second the MAVSDK client received between its two count replies (start, end)."""
     got: list[dict[str, Any]] = []
-    for _ in range(2):
+    for tag in ("start", "end"):
         try:
-            _, text = mavsdk.replies.get(timeout=REPLY_TIMEOUT_S)
-        except queue.Empty:
+            _, line = mavsdk.wait_line(rf"^counts {tag} ", REPLY_TIMEOUT_S, stream="out")
+        except ChildError:
             raise BenchError(f"mavsdk client did not answer a count request\n{mavsdk.tail()}") from None
-        got.append(json.loads(text))
+        got.append(json.loads(line.removeprefix(f"counts {tag} ")))
     dt = float(got[1]["t"]) - float(got[0]["t"])
     return {k: (got[1][k] - got[0][k]) / dt for k in got[0] if k != "t"} if dt > 0 else {}
 
@@ -678,7 +503,11 @@ def _mavsdk_rates(mavsdk: Child) -> dict[str, float]:
 
 
 async def _mavsdk_client(api_port: int) -> int:
-    """Connect to the API link, consume position and attitude streams, answer count requests on stdin."""
+    """Connect to the API link, consume position and attitude streams, answer count requests on stdin.
+
+    Each request line (a tag: ``start``, ``end``) is answered with ``counts <tag> {json}``: the
+    monotonic time and the messages received so far per stream; EOF ends the client.
+    """
     # imported here: only the client process loads MAVSDK's native library, never the bench
     from mavsdk.asyncio import ComponentType, Configuration, Mavsdk  # noqa: PLC0415
     from mavsdk.asyncio.plugins.telemetry import TelemetryAsync  # noqa: PLC0415
@@ -706,8 +535,9 @@ async def _mavsdk_client(api_port: int) -> int:
         loop = asyncio.get_running_loop()
         reader = asyncio.StreamReader()
         await loop.connect_read_pipe(lambda: asyncio.StreamReaderProtocol(reader), sys.stdin)
-        while await reader.readline():  # one reply per request line; EOF ends the client
-            print("counts " + json.dumps({"t": time.monotonic(), **counts}), flush=True)
+        while request := await reader.readline():  # one reply per request line
+            tag = request.decode(errors="replace").strip()
+            print(f"counts {tag} " + json.dumps({"t": time.monotonic(), **counts}), flush=True)
         for task in tasks:
             task.cancel()
         await asyncio.gather(*tasks, return_exceptions=True)
@@ -860,7 +690,7 @@ def main(argv: list[str] | None = None) -> int:
             for case in ("no-links", *CASES) if args.baseline else CASES:
                 results.append(run_case(case, args.frame, duration_s, Path(tmp)))
                 print(f"  {CASE_TITLES[case]} done", flush=True)
-    except BenchError as exc:
+    except (BenchError, ChildError) as exc:
         print(f"bench_telemetry: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
