@@ -1,6 +1,7 @@
 """Benchmark of the real-time control loop under MAVLink telemetry load, with and without ground clients.
 
-Run: ``python tools/bench_telemetry.py [--seconds D] [--frame x|+] [--json FILE] [--baseline]``
+Run: ``python tools/bench_telemetry.py [--seconds D] [--frame x|+] [--json FILE] [--baseline]
+[--against REF [--pairs N]]``
 
 Three cases, run one after the other in one invocation and printed side by side, each a fresh pair of
 the real console programs talking UDP on 127.0.0.1: the plant ``python -m sitl.cli plant
@@ -55,10 +56,24 @@ The links' configured outputs (``--gcs-remote``/``--api-remote``, by default 127
 disturbs whatever else on the host listens at the PX4 default ports; the datagrams they receive per
 second show that the streams ran. Tlogs are written as the autopilot does by default with ``--log-dir``.
 
-Children are run by ``sitl.supervisor``. Every child is started with ``sys.executable`` from the
-repository root, every wait is bounded (no fixed sleeps for synchronisation), and every child is
-stopped (stdin closed, SIGTERM, SIGKILL) in ``finally``. The target is printed next to each figure:
-the 250 Hz loop's p99 lateness must stay at or below 500 µs with telemetry load.
+**Old code against new** (``--against REF``): every case is run with this checkout's plant and autopilot
+and with those of a temporary git worktree of revision ``REF`` (``benchlib.worktree``), alternately
+(here, there, here …, ``--pairs N`` times, default 1), and the table shows the two side by side with the
+ratio new/old of the p99 lateness, and the host steal of every run. The ground clients are the same for
+both: this script's MAVSDK client and stand-in, and MAVProxy; only the plant and the autopilot have
+their ``cwd`` and ``PYTHONPATH`` in ``REF``'s tree. The options given to the two programs are first
+looked up in ``REF``'s ``--help``: a missing one stops the benchmark in one line. Before anything is
+measured, each tree flies one short unmeasured lockstep flight (``benchlib.warm_up``): the plant's numba
+kernels are compiled on first use and cached next to their sources, and a fresh worktree would otherwise
+compile them inside its first measured window.
+
+Children are run by ``sitl.supervisor``; ``benchlib.py`` has what this benchmark shares with
+``bench_sitl.py`` and ``check_flights.py``.
+
+Every child is started with ``sys.executable`` from the root of its tree, every wait is bounded (no
+fixed sleeps for synchronisation), and every child is stopped (stdin closed, SIGTERM, SIGKILL) in
+``finally``. The target is printed next to each figure: the 250 Hz loop's p99 lateness must stay at or
+below 500 µs with telemetry load.
 """
 
 from __future__ import annotations
@@ -81,13 +96,16 @@ import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from types import FrameType
 from typing import Any, cast
 
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO))
+TOOLS = Path(__file__).resolve().parent
+REPO = TOOLS.parent
+sys.path[:0] = [str(REPO), str(TOOLS)]  # this checkout's packages; benchlib (also when loaded by path)
 
-from autopilot import runtime  # noqa: E402 - after the path set-up
+import benchlib  # noqa: E402 - after the path set-up
+from benchlib import BenchError, Column, Tree, print_side_by_side, ratio, tree_legend  # noqa: E402
+
+from autopilot import runtime  # noqa: E402
 from sitl.supervisor import Child, ChildError, Mark, children, python_command  # noqa: E402
 
 SCRIPT_PATH = Path(__file__).resolve()  # runs the clients
@@ -105,6 +123,7 @@ STOP_TIMEOUT_S = 10.0  # each step of stopping a child
 LINE_TIMEOUT_S = 5.0  # an exited child's last lines still in the pipe
 REPLY_TIMEOUT_S = 5.0  # the MAVSDK client answering a count request
 PLANT_MARGIN_S = 10.0  # the plant's --duration beyond the autopilot's
+_CLK_TCK = os.sysconf("SC_CLK_TCK")
 OTHERS_WARN_CORES = 0.25  # foreign CPU load in a window above which the figures are flagged
 STEAL_WARN_CORES = 0.05  # hypervisor steal in a window above which the figures are flagged
 CASES = ("none", "mavsdk", "mavsdk+mavproxy")
@@ -114,11 +133,6 @@ CASE_TITLES = {
     "mavsdk": "(b) MAVSDK",
     "mavsdk+mavproxy": "(c) MAVSDK+MAVProxy",
 }
-_CLK_TCK = os.sysconf("SC_CLK_TCK")
-
-
-class BenchError(RuntimeError):
-    """A run failed (timeout, early exit, missing output); the message says which and shows stderr."""
 
 
 # --- /proc ------------------------------------------------------------------------------------------
@@ -211,7 +225,7 @@ def cpu_delta_s(t0: ProcTable, t1: ProcTable, pids: set[int]) -> float:
     return total
 
 
-# --- output sinks -----------------------------------------------------------------------------------
+# --- one case ---------------------------------------------------------------------------------------
 
 
 class Sinks:
@@ -256,9 +270,6 @@ def reserve_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
         sock.bind(("127.0.0.1", 0))
         return int(sock.getsockname()[1])
-
-
-# --- one case ---------------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True, slots=True)
@@ -341,14 +352,15 @@ def _link_port(autopilot: Child, mark: Mark, name: str) -> int:
 
 
 def _client(kind: str, port: int, marks: Sequence[Mark], cwd: Path, **env: str) -> Child:
-    """This script run as its client ``--mavsdk-client`` or ``--gcs-client`` (stdin a pipe, EOF ends it)."""
+    """This checkout's client ``--mavsdk-client`` or ``--gcs-client`` (whatever the tree measured)."""
     cmd = [sys.executable, str(SCRIPT_PATH), f"--{kind}-client", str(port)]
-    return Child(kind, cmd, cwd=cwd, env=dict(os.environ, **env), stdin_pipe=True, marks=marks)
+    return Child(
+        kind, cmd, cwd=cwd, env=dict(os.environ, PYTHONPATH=str(REPO), **env), stdin_pipe=True, marks=marks
+    )
 
 
-def run_case(case: str, frame: str, duration_s: float, workdir: Path) -> CaseResult:
+def run_case(tree: Tree, case: str, frame: str, duration_s: float, log_dir: Path) -> CaseResult:
     """Autopilot first, then the clients of ``case``, then the plant; return the measured figures."""
-    log_dir = workdir / case
     log_dir.mkdir(parents=True, exist_ok=True)
     plant_json = log_dir / "plant.json"
     sim_port = reserve_udp_port()
@@ -370,7 +382,7 @@ def run_case(case: str, frame: str, duration_s: float, workdir: Path) -> CaseRes
             gcs_mark, api_mark = Mark("gcs link on "), Mark("api link on ")
             end = Mark(re.escape(END_MARK), sample=lambda: probe("end"))
             marks = (gcs_mark, api_mark, end)
-            autopilot = Child("autopilot", ap_cmd, cwd=REPO, marks=marks)
+            autopilot = Child("autopilot", ap_cmd, cwd=tree.path, env=tree.env(), marks=marks)
             kids.append(autopilot)
             pids["autopilot"] = autopilot.pid
             if case != "no-links":
@@ -416,7 +428,7 @@ def run_case(case: str, frame: str, duration_s: float, workdir: Path) -> CaseRes
 
             start = Mark(re.escape(START_MARK), sample=lambda: probe("start"))
             plant_cmd = plant_command(frame, sim_port, duration_s, plant_json)
-            plant = Child("plant", plant_cmd, cwd=REPO, marks=(start,))
+            plant = Child("plant", plant_cmd, cwd=tree.path, env=tree.env(), marks=(start,))
             kids.append(plant)
             pids["plant"] = plant.pid
             try:  # a pattern matching anything: the first line on stdout
@@ -651,8 +663,90 @@ def print_report(results: Sequence[CaseResult], duration_s: float) -> None:
     print(f"load average at the end: {os.getloadavg()[0]:.2f}")
 
 
-def _on_sigterm(signum: int, frame: FrameType | None) -> None:  # noqa: ARG001 - signal handler signature
-    raise SystemExit(128 + signum)  # unwinds through every finally: the children are stopped
+def report_json(results: Sequence[CaseResult]) -> dict[str, Any]:
+    """The JSON of one tree: every case, with its target."""
+    return {
+        "rate_hz": RATE_HZ,
+        "target_p99_us": TARGET_P99_US,
+        "cases": {
+            r.case: asdict(r)
+            | {
+                "ratio": r.loop_health["late_p99_us"] / TARGET_P99_US,
+                "meets_target": r.loop_health["late_p99_us"] <= TARGET_P99_US,
+            }
+            for r in results
+        },
+    }
+
+
+# --- two trees --------------------------------------------------------------------------------------
+
+Pairs = dict[str, list[CaseResult]]  # "new"/"old" → one result per pair
+
+
+def _late(key: str) -> Any:
+    return lambda r: float(r.loop_health[key])
+
+
+def _cpu(name: str) -> Any:
+    return lambda r: r.cpu.get(name, float("nan"))
+
+
+def print_comparison(tree_list: Sequence[Tree], by_case: dict[str, Pairs], duration_s: float) -> None:
+    """Two trees measured alternately: per case and pair, new beside old and their p99 ratio."""
+    print()
+    print(tree_legend(tree_list))
+    print(
+        f"real time: plant speed factor 1, autopilot wall clock {RATE_HZ} Hz, hover at 5 m, all default "
+        f"streams on both links; window = the control loop's life ({duration_s:g} s)"
+    )
+    print_side_by_side(
+        21,
+        [(CASE_TITLES[case], pairs) for case, pairs in by_case.items()],
+        Column("p99 µs", 6, ".0f", _late("late_p99_us")),
+        [
+            Column("p50 µs", 5, ".0f", _late("late_p50_us")),
+            Column("max µs", 6, ".0f", _late("late_max_us")),
+            Column("CPU ap", 5, ".2f", _cpu("autopilot")),
+            Column("others", 5, ".2f", _cpu("others")),
+            Column("steal", 5, ".2f", _cpu("steal")),
+        ],
+    )
+    print(f"new/old < 1: the new tree's loop is less late; target p99 ≤ {TARGET_P99_US:g} µs")
+    print(
+        "CPU = (user + sys CPU s) / wall s from the plant's first step to the autopilot's exit line; "
+        "others = every other process on the host; steal = hypervisor steal (/proc/stat); in cores"
+    )
+    print(f"load average at the end: {os.getloadavg()[0]:.2f}")
+
+
+def comparison_json(tree_list: Sequence[Tree], by_case: dict[str, Pairs]) -> dict[str, Any]:
+    """The JSON of two trees: every case of every pair, with the p99 ratio new/old."""
+    return {
+        "rate_hz": RATE_HZ,
+        "target_p99_us": TARGET_P99_US,
+        "trees": {t.label: {"desc": t.desc, "path": str(t.path)} for t in tree_list},
+        "cases": {
+            case: {
+                "pairs": [
+                    {
+                        "new": asdict(n),
+                        "old": asdict(o),
+                        "ratio_p99": ratio(n.loop_health["late_p99_us"], o.loop_health["late_p99_us"]),
+                    }
+                    for n, o in zip(pairs["new"], pairs["old"], strict=True)
+                ]
+            }
+            for case, pairs in by_case.items()
+        },
+    }
+
+
+def _check_against(tree: Tree, frame: str, work: Path) -> None:
+    """Fail at once, in one line, if a program of ``tree`` lacks an option the cases give it."""
+    sinks = {"gcs": 9, "api": 9}
+    cmds = [autopilot_command(case, frame, 9, 1.0, work, sinks) for case in ("no-links", "none")]
+    benchlib.check_options(tree, [*cmds, plant_command(frame, 9, 1.0, work / "plant.json")])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -666,6 +760,8 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="first a reference run without ground links (--no-mavlink): the loop without telemetry",
     )
+    ap.add_argument("--against", metavar="REF", help="also run git revision REF, alternately, side by side")
+    ap.add_argument("--pairs", type=int, default=1, help="with --against: new/old pairs per case (default 1)")
     ap.add_argument("--mavsdk-client", type=int, metavar="API_PORT", help=argparse.SUPPRESS)
     ap.add_argument("--gcs-client", type=int, metavar="GCS_PORT", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -675,7 +771,9 @@ def main(argv: list[str] | None = None) -> int:
         return _gcs_client(args.gcs_client)
     if not args.seconds > 0:
         ap.error("--seconds must be > 0")
-    signal.signal(signal.SIGTERM, _on_sigterm)
+    if args.pairs < 1 or (args.pairs != 1 and args.against is None):
+        ap.error("--pairs N needs --against and N >= 1")
+    signal.signal(signal.SIGTERM, benchlib.on_sigterm)
     duration_s = float(args.seconds)
     version = sys.version.split()[0]
     print(
@@ -684,11 +782,26 @@ def main(argv: list[str] | None = None) -> int:
         f"{'MAVProxy' if mavproxy_available() else 'pymavlink stand-in (MAVProxy not importable)'}",
         flush=True,
     )
-    results: list[CaseResult] = []
+    by_case: dict[str, dict[str, list[CaseResult]]] = {}
     try:
-        with tempfile.TemporaryDirectory(prefix="bench_telemetry-") as tmp:
+        with (
+            tempfile.TemporaryDirectory(prefix="bench_telemetry-") as tmp,
+            benchlib.trees(args.against, Path(tmp)) as trees,
+        ):
+            work = Path(tmp)
+            if len(trees) > 1:
+                _check_against(trees[1], args.frame, work / "check")
+                print(benchlib.tree_legend(trees), flush=True)
+            for tree in trees:
+                benchlib.warm_up(tree)
             for case in ("no-links", *CASES) if args.baseline else CASES:
-                results.append(run_case(case, args.frame, duration_s, Path(tmp)))
+                by_case[case] = {t.label: [] for t in trees}
+                for k in range(args.pairs):
+                    for tree in trees:  # here, there, here …
+                        log_dir = work / tree.label / f"{case}-{k}"
+                        by_case[case][tree.label].append(
+                            run_case(tree, case, args.frame, duration_s, log_dir)
+                        )
                 print(f"  {CASE_TITLES[case]} done", flush=True)
     except (BenchError, ChildError) as exc:
         print(f"bench_telemetry: {exc}", file=sys.stderr)
@@ -696,24 +809,16 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("bench_telemetry: interrupted (children stopped)", file=sys.stderr)
         return 130
-    print_report(results, duration_s)
+    meta = {"python": version, "cpus": os.cpu_count(), "frame": args.frame}
+    if len(trees) > 1:
+        print_comparison(trees, by_case, duration_s)
+        data = comparison_json(trees, by_case)
+    else:
+        results = [pairs["new"][0] for pairs in by_case.values()]
+        print_report(results, duration_s)
+        data = report_json(results)
     if args.json is not None:
-        report = {
-            "python": version,
-            "cpus": os.cpu_count(),
-            "frame": args.frame,
-            "rate_hz": RATE_HZ,
-            "target_p99_us": TARGET_P99_US,
-            "cases": {
-                r.case: asdict(r)
-                | {
-                    "ratio": r.loop_health["late_p99_us"] / TARGET_P99_US,
-                    "meets_target": r.loop_health["late_p99_us"] <= TARGET_P99_US,
-                }
-                for r in results
-            },
-        }
-        args.json.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+        args.json.write_text(json.dumps(meta | data, indent=2) + "\n", encoding="utf-8")
     return 0
 
 

@@ -37,7 +37,6 @@ import math
 import selectors
 import shutil
 import socket
-import subprocess
 import sys
 import tempfile
 import time
@@ -52,7 +51,9 @@ from pymavlink.dialects.v20 import common as m2
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from autopilot.geodesy import LocalFrame  # noqa: E402 - after the path set-up
+from benchlib import BenchError, worktree  # noqa: E402 - after the path set-up
+
+from autopilot.geodesy import LocalFrame  # noqa: E402
 from sitl.supervisor import Child, ChildError, children, python_command  # noqa: E402
 
 HOME = (47.397742, 8.545594, 488.0)  # the plant's default home (sitl.sensors.DEFAULT_HOME)
@@ -362,17 +363,6 @@ def _same(a: dict[str, Any], b: dict[str, Any]) -> bool:
     return all(a[k] == b[k] for k in keys)
 
 
-@contextlib.contextmanager
-def _worktree(ref: str, parent: Path) -> Any:
-    path = parent / "checkout"
-    git = ["git", "-C", str(REPO), "worktree"]
-    subprocess.run([*git, "add", "--detach", str(path), ref], check=True, capture_output=True)
-    try:
-        yield path
-    finally:
-        subprocess.run([*git, "remove", "--force", str(path)], check=False, capture_output=True)
-
-
 def main(argv: list[str] | None = None) -> int:
     """Fly the set here (and in ``--against``); print the table."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -395,7 +385,7 @@ def main(argv: list[str] | None = None) -> int:
         with contextlib.ExitStack() as stack:
             trees = {"here": REPO}
             if args.against:
-                trees["against"] = stack.enter_context(_worktree(args.against, work))
+                trees["against"] = stack.enter_context(worktree(args.against, work))
             print(
                 f"{'flight':18s} {'truth sha256 (here)':20s} {'wall s':>7s}  "
                 + ("agrees" if args.against else "")
@@ -415,7 +405,7 @@ def main(argv: list[str] | None = None) -> int:
                     f"{flight.name:18s} {here['truth_sha256'][:16]:20s} {here['wall_s']:7.1f}  {verdict}",
                     flush=True,
                 )
-    except (ChildError, TimeoutError, subprocess.CalledProcessError) as exc:
+    except (BenchError, ChildError, TimeoutError) as exc:
         print(f"check_flights: run failed: {exc}", file=sys.stderr)
         return 2
     finally:
