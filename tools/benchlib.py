@@ -1,6 +1,7 @@
 """What the SITL benchmarks (``bench_sitl.py``, ``bench_telemetry.py``) and ``check_flights.py`` share.
 
-* :class:`BenchError`;
+* :class:`BenchError`, and reading the programs' outputs: JSON summaries, the last true altitude;
+* CPU accounting from ``/proc/<pid>/stat`` (:func:`proc_cpu_s`, :class:`ProcSample`, :func:`cpu_delta_s`);
 * the code under test as a :class:`Tree`: this checkout, or a temporary git worktree of another
   revision (:func:`worktree`, :func:`trees`), whose programs are started from that tree (``cwd`` and
   ``PYTHONPATH``, so ``python -m sitl.cli`` imports its code), with a check that they take the options
@@ -14,7 +15,9 @@ by name (the script's own folder is ``sys.path[0]``).
 
 from __future__ import annotations
 
+import collections
 import contextlib
+import json
 import math
 import os
 import re
@@ -31,6 +34,7 @@ from sitl.supervisor import Child, ChildError, children, python_command
 REPO = Path(__file__).resolve().parent.parent
 HELP_TIMEOUT_S = 60.0  # interpreter start + imports of a program asked for its --help
 WARM_UP_TIMEOUT_S = 180.0  # the warm-up flight, numba compiling the plant's kernels included
+_CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 
 class BenchError(RuntimeError):
@@ -40,6 +44,128 @@ class BenchError(RuntimeError):
 def on_sigterm(signum: int, frame: FrameType | None) -> None:  # noqa: ARG001 - signal handler signature
     """SIGTERM handler of the benchmarks: unwinds through every ``finally``, so the children are stopped."""
     raise SystemExit(128 + signum)
+
+
+# --- the programs' outputs ------------------------------------------------------------------------
+
+
+def read_json(path: Path, who: Child) -> dict[str, Any]:
+    """The JSON object in ``path``, written by child ``who``."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise BenchError(f"{who.name}: no readable {path.name} ({exc})\n{who.tail()}") from exc
+    if not isinstance(data, dict):
+        raise BenchError(f"{who.name}: {path.name} is not a JSON object")
+    return data
+
+
+def last_truth_alt(flight_csv: Path) -> float:
+    """``truth_z_enu_m`` of the last row of the autopilot's flight.csv (NaN if there is none)."""
+    try:
+        lines = flight_csv.read_text(encoding="utf-8").splitlines()
+        header = lines[0].split(",")
+        return float(lines[-1].split(",")[header.index("truth_z_enu_m")])
+    except (OSError, IndexError, ValueError):
+        return float("nan")
+
+
+# --- /proc ------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class ProcSample:
+    """One process in ``/proc/<pid>/stat``: parent, start time, CPU seconds of its own and of its reaped
+    children (user + system; the kernel derives them from the precise per-task run time)."""
+
+    ppid: int
+    start_ticks: int
+    own_s: float
+    reaped_s: float
+
+
+ProcTable = dict[int, ProcSample]
+
+
+def proc_sample(pid: int) -> ProcSample | None:
+    """``pid`` now (None once it is gone)."""
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text(encoding="ascii", errors="replace")
+    except OSError:
+        return None
+    f = text.rpartition(")")[2].split()  # f[0] is field 3 (state); field n is f[n - 3]
+    try:
+        return ProcSample(
+            ppid=int(f[1]),
+            start_ticks=int(f[19]),
+            own_s=(int(f[11]) + int(f[12])) / _CLK_TCK,  # utime, stime
+            reaped_s=(int(f[13]) + int(f[14])) / _CLK_TCK,  # cutime, cstime
+        )
+    except (IndexError, ValueError):
+        return None
+
+
+def proc_cpu_s(pid: int) -> float | None:
+    """User + system CPU seconds of ``pid`` itself (None once it is gone)."""
+    sample = proc_sample(pid)
+    return None if sample is None else sample.own_s
+
+
+def proc_table() -> ProcTable:
+    """Every process on the host, now."""
+    table: ProcTable = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            sample = proc_sample(int(entry))
+            if sample is not None:
+                table[int(entry)] = sample
+    return table
+
+
+def descendants(table: ProcTable, root: int) -> set[int]:
+    """``root`` and every process below it in ``table`` (empty if ``root`` is not there)."""
+    kids: dict[int, list[int]] = collections.defaultdict(list)
+    for pid, sample in table.items():
+        kids[sample.ppid].append(pid)
+    out: set[int] = set()
+    todo = [root] if root in table else []
+    while todo:
+        pid = todo.pop()
+        out.add(pid)
+        todo.extend(kids.get(pid, ()))
+    return out
+
+
+def cpu_delta_s(t0: ProcTable, t1: ProcTable, pids: set[int]) -> float:
+    """CPU seconds ``pids`` (as found in ``t1``) used between the two tables, reaped children included.
+
+    A process absent from ``t0`` (or a reused pid, told by its start time) counts from zero. One that
+    ended in between is counted through its parent's reaped-children time, less what it had used by
+    ``t0`` (exact when its parent reaped it; a reparented orphan may be missed or misattributed, which
+    only concerns processes that are not ours). What is taken off a parent is capped at the growth of
+    its reaped-children time: a parent that ignores SIGCHLD never collects its children's time, and
+    without the cap their part before ``t0`` would be taken off twice, down to a negative figure.
+    """
+
+    def same(pid: int) -> bool:
+        a, b = t0.get(pid), t1.get(pid)
+        return a is not None and b is not None and a.start_ticks == b.start_ticks
+
+    total = 0.0
+    for pid in pids:
+        now = t1.get(pid)
+        if now is None:
+            continue
+        then = t0[pid] if same(pid) else None
+        total += now.own_s + now.reaped_s - (then.own_s + then.reaped_s if then is not None else 0.0)
+    ended: dict[int, float] = {}  # per parent: the part before t0 of its children that ended since
+    for pid, then in t0.items():
+        if not same(pid) and then.ppid in pids and same(then.ppid):
+            ended[then.ppid] = ended.get(then.ppid, 0.0) + then.own_s + then.reaped_s
+    for ppid, before_s in ended.items():
+        reaped_growth_s = t1[ppid].reaped_s - t0[ppid].reaped_s
+        total -= min(before_s, max(0.0, reaped_growth_s))  # ended in the window: only the part after t0
+    return total
 
 
 # --- the code under test ----------------------------------------------------------------------------

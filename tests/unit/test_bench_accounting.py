@@ -9,15 +9,15 @@ from types import ModuleType
 
 import pytest
 
-_PATH = Path(__file__).resolve().parents[2] / "tools" / "bench_telemetry.py"
+_PATH = Path(__file__).resolve().parents[2] / "tools" / "benchlib.py"
 
 
 @pytest.fixture(scope="module")
 def bench() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("bench_telemetry", _PATH)
+    spec = importlib.util.spec_from_file_location("benchlib", _PATH)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
-    sys.modules["bench_telemetry"] = module  # dataclasses resolve their module by name
+    sys.modules["benchlib"] = module  # dataclasses resolve their module by name
     spec.loader.exec_module(module)
     return module
 
