@@ -1,30 +1,24 @@
-"""Mission protocol service: real MAVLink 2 frames from a GCS-side codec, plus MAVSDK 4.1.0 over UDP.
+"""Mission protocol service: real MAVLink 2 frames from a GCS-side codec.
 
 The sans-I/O tests play the GCS (MAVSDK's sysid 245 / compid 190) with a second :class:`MavlinkCodec`:
 every message is pymavlink-encoded, decoded by the vehicle's codec, handled, and every answer is
 encoded again and decoded by the GCS codec, so field types and float32 rounding are the wire's.
-The last test runs the real MAVSDK 4.1.0 library against a tiny asyncio vehicle on 127.0.0.1.
+The real MAVSDK 4.1.0 library against a tiny asyncio vehicle on 127.0.0.1 is
+``tests/sitl/test_mission_service_mavsdk.py``; the plans and the bench are ``tests/mission_plans.py``.
 """
 
 from __future__ import annotations
 
-import asyncio
 import math
 import random
-import socket
 import struct
-import time
-from dataclasses import astuple, dataclass, field, replace
-from typing import cast
+from dataclasses import astuple, replace
 
 import pytest
-from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
-from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync, MissionRawError, MissionRawResult
-from mavsdk.plugins.mission_raw import MissionItem as RawItem
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.mavlink.codec import MavlinkCodec, MAVLinkMessage
-from autopilot.mavlink.mission_service import NO_MISSION_TOTAL, MissionService
+from autopilot.mavlink.mission_service import NO_MISSION_TOTAL
 from autopilot.mavlink.service import Address, Outgoing
 from autopilot.nav.mission import (
     Command,
@@ -37,48 +31,29 @@ from autopilot.nav.mission import (
     validate_item,
     validate_plan,
 )
+from tests.mission_plans import (
+    FENCE,
+    LAT0,
+    LON0,
+    MISSION,
+    NAN,
+    RALLY,
+    RETRIES,
+    TIMEOUT_US,
+    Bench,
+    cmd,
+    fence_plan,
+    make_bench,
+    mavsdk_mission,
+    rally_plan,
+    wp,
+)
 
-NAN = float("nan")
 GCS_ADDRESS: Address = ("127.0.0.1", 14550)
 OTHER_ADDRESS: Address = ("127.0.0.1", 14551)
-TIMEOUT_US = 500_000
-RETRIES = 5
-LAT0, LON0 = 473_977_420, 85_455_940  # PX4 SITL home, degE7
-
-MISSION = MissionType.MISSION
-FENCE = MissionType.FENCE
-RALLY = MissionType.RALLY
 
 
 # --- a GCS over real frames ------------------------------------------------------------------------
-
-
-@dataclass
-class Bench:
-    """The service under test, with the callbacks it made."""
-
-    store: MissionStore
-    service: MissionService
-    vehicle: MavlinkCodec
-    mission_changes: list[None] = field(default_factory=list)
-    plan_changes: list[int] = field(default_factory=list)
-
-
-def make_bench(**kwargs: int) -> Bench:
-    store = MissionStore()
-    vehicle = MavlinkCodec(1, 1)
-    mission_changes: list[None] = []
-    plan_changes: list[int] = []
-    options = {"timeout_us": TIMEOUT_US, "retries": RETRIES, "current_interval_us": 0, **kwargs}
-    service = MissionService(
-        store,
-        vehicle,
-        system_id=1,
-        on_mission_changed=lambda: mission_changes.append(None),
-        on_plan_changed=plan_changes.append,
-        **options,
-    )
-    return Bench(store, service, vehicle, mission_changes, plan_changes)
 
 
 class Gcs:
@@ -190,84 +165,6 @@ def assert_wire_equal(item_msg: MAVLinkMessage, item: MissionItem) -> None:
 
 
 # --- plans ---------------------------------------------------------------------------------------------
-
-
-def wp(
-    seq: int, frame: int, *, current: int = 0, hold: float = 0.0, radius: float = 1.0, **kw: float
-) -> MissionItem:
-    fields = {"x": LAT0 + 1000 * seq, "y": LON0 + 1000 * seq, "z": 10.0 + seq, "param3": 0.0, "param4": NAN}
-    fields.update(kw)
-    return MissionItem(
-        seq,
-        frame,
-        Command.NAV_WAYPOINT,
-        current,
-        1,
-        hold,
-        radius,
-        fields["param3"],
-        fields["param4"],
-        int(fields["x"]),
-        int(fields["y"]),
-        fields["z"],
-    )
-
-
-def cmd(
-    seq: int, command: int, p1: float, p2: float, p3: float, p4: float, x: int = 0, y: int = 0, z: float = 0.0
-) -> MissionItem:
-    return MissionItem(seq, Frame.MISSION, command, 0, 1, p1, p2, p3, p4, x, y, z)
-
-
-def mavsdk_mission(frame: int) -> list[MissionItem]:
-    """The 9 items MAVSDK 4.1.0 made of [WP(speed 5, gimbal, photo), WP(loiter 2 s), WP] (§7 table)."""
-    return [
-        wp(0, frame, current=1, hold=0.0, radius=3.0),
-        cmd(1, Command.DO_CHANGE_SPEED, 1, 5, -1, 0, z=NAN),
-        cmd(2, Command.DO_GIMBAL_MANAGER_CONFIGURE, -2, -2, -1, -1),
-        cmd(3, Command.DO_GIMBAL_MANAGER_PITCHYAW, -45, 0, NAN, NAN, x=12),
-        cmd(4, Command.IMAGE_START_CAPTURE, 0, 0, 1, 0, z=NAN),
-        wp(5, frame, hold=0.5, radius=1.0),
-        cmd(6, Command.NAV_DELAY, 2, -1, -1, -1),
-        wp(7, frame, hold=0.5, radius=1.0),
-        cmd(8, Command.DO_GIMBAL_MANAGER_CONFIGURE, -3, -3, -1, -1),
-    ]
-
-
-def fence_plan() -> list[MissionItem]:
-    """MAVSDK's geofence upload: a 3-vertex inclusion polygon and a 50 m exclusion circle, frame 0."""
-    vertex = Command.NAV_FENCE_POLYGON_VERTEX_INCLUSION
-    items = [
-        MissionItem(i, Frame.GLOBAL, vertex, int(i == 0), 0, 3.0, 0, 0, 0, LAT0 + d, LON0 + e, 0.0, FENCE)
-        for i, (d, e) in enumerate([(0, 0), (10_000, 0), (0, 10_000)])
-    ]
-    items.append(
-        MissionItem(
-            3, Frame.GLOBAL, Command.NAV_FENCE_CIRCLE_EXCLUSION, 0, 0, 50.0, 0, 0, 0, LAT0, LON0, 0.0, FENCE
-        )
-    )
-    return items
-
-
-def rally_plan() -> list[MissionItem]:
-    return [
-        MissionItem(
-            i,
-            Frame.GLOBAL_RELATIVE_ALT_INT,
-            Command.NAV_RALLY_POINT,
-            0,
-            0,
-            0,
-            0,
-            0,
-            0,
-            LAT0 + i,
-            LON0,
-            15.0,
-            RALLY,
-        )
-        for i in range(2)
-    ]
 
 
 def geo(command: int, p1: float, mission_type: int = FENCE) -> MissionItem:
@@ -860,166 +757,3 @@ def test_seeded_fuzz_never_raises_and_keeps_valid_plans() -> None:
         for plan_type in (MISSION, FENCE, RALLY):
             assert validate_plan(plan_type, bench.store.items(plan_type)) is None
         assert 0 <= bench.store.current_seq <= max(0, bench.store.count(MISSION) - 1)
-
-
-# --- end to end with the real MAVSDK 4.1.0 over UDP ---------------------------------------------------
-
-_CAPABILITIES = (
-    mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-    | mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-    | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
-    | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
-)
-
-
-class FakeVehicle(asyncio.DatagramProtocol):
-    """The least PX4 MAVSDK needs to see, with mission messages routed to a :class:`MissionService`.
-
-    Sends HEARTBEAT (quadrotor, PX4, custom mode enabled) from 1/1, answers REQUEST_MESSAGE(148) and
-    REQUEST_AUTOPILOT_CAPABILITIES with AUTOPILOT_VERSION (MISSION_INT set), every other command with
-    UNSUPPORTED, and runs the service's poll every 20 ms. Replies go from the socket it listens on.
-    """
-
-    def __init__(self, bench: Bench) -> None:
-        self.bench = bench
-        self.codec = bench.vehicle
-        self.peers: list[Address] = []
-        self.transport: asyncio.DatagramTransport | None = None
-        self.received: list[str] = []
-
-    def connection_made(self, transport: asyncio.BaseTransport) -> None:
-        self.transport = cast(asyncio.DatagramTransport, transport)
-
-    def datagram_received(self, data: bytes, addr: Address) -> None:
-        if addr not in self.peers:
-            self.peers.append(addr)
-        now_us = time.monotonic_ns() // 1000
-        for msg in self.codec.decode_datagram(data):
-            self.received.append(msg.get_type())
-            if msg.get_type() == "COMMAND_LONG":
-                self.command(msg, addr)
-            else:
-                self.send(self.bench.service.handle(msg, addr, now_us))
-
-    def command(self, msg: MAVLinkMessage, addr: Address) -> None:
-        mav = self.codec.mav
-        sysid, compid = msg.get_srcSystem(), msg.get_srcComponent()
-        asks_version = (msg.command == mavlink2.MAV_CMD_REQUEST_MESSAGE and int(msg.param1) == 148) or (
-            msg.command == mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
-        )
-        result = mavlink2.MAV_RESULT_ACCEPTED if asks_version else mavlink2.MAV_RESULT_UNSUPPORTED
-        replies = [Outgoing(mav.command_ack_encode(msg.command, result, 0, 0, sysid, compid), addr)]
-        if asks_version:
-            version = mav.autopilot_version_encode(
-                _CAPABILITIES, (1 << 24) | (15 << 16) | 0xFF, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 1
-            )
-            replies.append(Outgoing(version, addr))
-        self.send(replies)
-
-    def send(self, outgoing: list[Outgoing]) -> None:
-        assert self.transport is not None
-        for out in outgoing:
-            data = self.codec.encode(out.msg)
-            for peer in [out.to] if out.to is not None else self.peers:
-                self.transport.sendto(data, peer)
-
-    async def run(self) -> None:
-        """Heartbeat at 2 Hz and service poll at 50 Hz, until cancelled."""
-        mav = self.codec.mav
-        next_heartbeat = 0.0
-        while True:
-            now = time.monotonic()
-            if now >= next_heartbeat:
-                next_heartbeat = now + 0.5
-                heartbeat = mav.heartbeat_encode(
-                    mavlink2.MAV_TYPE_QUADROTOR,
-                    mavlink2.MAV_AUTOPILOT_PX4,
-                    mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-                    (4 << 16) | (3 << 24),  # AUTO.LOITER
-                    mavlink2.MAV_STATE_STANDBY,
-                )
-                self.send([Outgoing(heartbeat, None)])
-            self.send(self.bench.service.poll(time.monotonic_ns() // 1000))
-            await asyncio.sleep(0.02)
-
-
-def _raw_items(items: list[MissionItem]) -> list[RawItem]:
-    return [RawItem(*astuple(item)) for item in items]
-
-
-def _assert_raw_equal(got: list[RawItem], sent: list[MissionItem]) -> None:
-    assert len(got) == len(sent)
-    for raw, item in zip(got, sent, strict=True):
-        back = MissionItem(*(getattr(raw, name) for name in MissionItem.__dataclass_fields__))
-        assert back.wire_equal(item), f"{raw} != {item}"
-
-
-async def test_mavsdk_4_1_0_mission_fence_rally_end_to_end() -> None:
-    """MAVSDK 4.1.0 (the C++ core through ctypes) uploads, downloads, clears and sets current over UDP."""
-    bench = make_bench(current_interval_us=1_000_000)
-    loop = asyncio.get_running_loop()
-    transport, vehicle = await loop.create_datagram_endpoint(
-        lambda: FakeVehicle(bench), local_addr=("127.0.0.1", 0), family=socket.AF_INET
-    )
-    port = transport.get_extra_info("sockname")[1]
-    ticker = asyncio.create_task(vehicle.run())
-    try:
-        async with asyncio.timeout(60):
-            config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-            async with Mavsdk(config) as mavsdk:
-                # udpout: MAVSDK sends its heartbeats to our socket, so no port has to be agreed first
-                await mavsdk.add_any_connection(f"udpout://127.0.0.1:{port}")
-                system = await mavsdk.first_autopilot(timeout_s=10.0)
-                assert system is not None
-                raw = MissionRawAsync(system)
-
-                for frame in (Frame.GLOBAL_RELATIVE_ALT, Frame.GLOBAL_RELATIVE_ALT_INT):
-                    mission = mavsdk_mission(frame)
-                    await raw.upload_mission(_raw_items(mission))
-                    assert all(
-                        a.wire_equal(b) for a, b in zip(bench.store.items(MISSION), mission, strict=True)
-                    )
-                    _assert_raw_equal(await raw.download_mission(), mission)
-
-                await raw.upload_geofence(_raw_items(fence_plan()))
-                await raw.upload_rally_points(_raw_items(rally_plan()))
-                _assert_raw_equal(await raw.download_geofence(), fence_plan())
-                _assert_raw_equal(await raw.download_rallypoints(), rally_plan())
-                _assert_raw_equal(await raw.download_mission(), mavsdk_mission(Frame.GLOBAL_RELATIVE_ALT_INT))
-
-                await raw.set_current_mission_item(4)
-                assert bench.store.current_seq == 4
-
-                # progress as the executor will report it: the 1 Hz MISSION_CURRENT stream carries the
-                # store's current item and the remembered state; MISSION_ITEM_REACHED when it decides
-                progress = raw.subscribe_mission_progress()
-                bench.store.set_current(6)
-                seen = await anext(progress)
-                assert (seen.current, seen.total) == (6, 9)
-                assert not await raw.is_mission_finished()
-                bench.store.set_current(8)
-                now_us = time.monotonic_ns() // 1000
-                vehicle.send([bench.service.item_reached(8)])
-                vehicle.send([bench.service.mission_current(now_us, mission_state=MissionState.COMPLETE)])
-                while (seen.current, seen.total) != (9, 9):  # finished: current becomes total
-                    seen = await anext(progress)
-                assert await raw.is_mission_finished()
-                await progress.aclose()
-
-                bad = mavsdk_mission(Frame.GLOBAL_RELATIVE_ALT)
-                bad[5] = wp(5, Frame.GLOBAL_RELATIVE_ALT, x=950_000_000)
-                with pytest.raises(MissionRawError) as refused:
-                    await raw.upload_mission(_raw_items(bad))
-                assert refused.value.result == MissionRawResult.INVALID_ARGUMENT
-                assert bench.store.count(MISSION) == 9  # the old mission is kept
-
-                await raw.clear_mission()
-                assert bench.store.count(MISSION) == 0
-                assert await raw.download_mission() == []
-                assert bench.store.count(FENCE) == 4  # clearing the mission leaves the fence
-    finally:
-        ticker.cancel()
-        with pytest.raises(asyncio.CancelledError):
-            await ticker
-        transport.close()
-    assert "MISSION_REQUEST" not in vehicle.received  # MAVSDK only speaks the INT protocol

@@ -3,10 +3,9 @@
 The class in :mod:`autopilot.mavlink.protocol_version` is checked against the class pymavlink's own
 generator (``mavparse`` + ``mavgen_python``) emits for the common.xml definition, its CRC extra
 against the official C headers (217), and its frames against pymavlink's generated parser and an
-independent framing (header + payload + CRC-16/MCRF4XX with the CRC extra). The vehicle is driven
-both sans-I/O (a :class:`VehicleService` fed frames decoded by its own codec) and as the real
-processes over UDP on 127.0.0.1 (plant + autopilot, as ``tests/sitl/test_bad_input.py`` does: waits by
-condition with socket timeouts, a PING sentinel after each request, no sleeps).
+independent framing (header + payload + CRC-16/MCRF4XX with the CRC extra, ``tests/protocol_version_wire``).
+The vehicle is driven sans-I/O (a :class:`VehicleService` fed frames decoded by its own codec); the real
+processes over UDP answer the same requests in ``tests/sitl/test_protocol_version_udp.py``.
 """
 
 from __future__ import annotations
@@ -14,12 +13,8 @@ from __future__ import annotations
 import importlib.util
 import inspect
 import math
-import socket
 import struct
-import time
-from collections.abc import Iterator
 from dataclasses import dataclass
-from pathlib import Path
 from types import ModuleType
 from typing import Any
 
@@ -33,12 +28,15 @@ from autopilot.mavlink.service import Address, Outgoing
 from autopilot.mavlink.vehicle import VehicleService
 from autopilot.nav.navigator import Navigator
 from autopilot.params import ParamStore
-from sitl.supervisor import Child
-from tests.sitl.procs import start_autopilot, start_plant
+from tests.protocol_version_wire import (
+    CRC_EXTRA_C_HEADERS,
+    PAYLOAD_LEN_C_HEADERS,
+    expected_frame,
+    fields_of,
+    mcrf4xx,
+)
 
 NAN = math.nan
-CRC_EXTRA_C_HEADERS = 217  # MAVLINK_MSG_ID_PROTOCOL_VERSION_CRC in the official C library
-PAYLOAD_LEN_C_HEADERS = 22  # MAVLINK_MSG_ID_PROTOCOL_VERSION_LEN
 GCS_SYS, GCS_COMP = 255, 190
 GCS_ADDR: Address = ("127.0.0.1", 14550)
 VEHICLE = (1, 1)
@@ -66,40 +64,6 @@ _LAYOUT = (
     "fieldenums_by_name", "fieldunits_by_name", "native_format", "orders", "lengths", "array_lengths",
     "crc_extra", "instance_field", "instance_offset",
 )  # fmt: skip
-
-
-def mcrf4xx(data: bytes) -> int:
-    """CRC-16/MCRF4XX (MAVLink's "X.25"), bit by bit, independent of pymavlink."""
-    crc = 0xFFFF
-    for byte in data:
-        crc ^= byte
-        for _ in range(8):
-            crc = (crc >> 1) ^ 0x8408 if crc & 1 else crc >> 1
-    return crc
-
-
-def expected_frame(
-    seq: int, sysid: int, compid: int, fields: tuple[int, int, int, list[int], list[int]]
-) -> bytes:
-    """A PROTOCOL_VERSION MAVLink 2 frame from the spec alone: 3 × uint16 then 2 × uint8[8], trailing
-    zero bytes of the payload trimmed (at least one byte kept), CRC over header[1:] + payload + 217."""
-    version, lo, hi, spec, lib = fields
-    payload = struct.pack("<3H", version, lo, hi) + bytes(spec) + bytes(lib)
-    assert len(payload) == PAYLOAD_LEN_C_HEADERS
-    payload = payload.rstrip(b"\x00") or payload[:1]
-    header = bytes((0xFD, len(payload), 0, 0, seq, sysid, compid)) + (300).to_bytes(3, "little")
-    body = header + payload
-    return body + struct.pack("<H", mcrf4xx(body[1:] + bytes((CRC_EXTRA_C_HEADERS,))))
-
-
-def fields_of(msg: MAVLinkMessage) -> tuple[int, int, int, list[int], list[int]]:
-    return (
-        msg.version,
-        msg.min_version,
-        msg.max_version,
-        list(msg.spec_version_hash),
-        list(msg.library_version_hash),
-    )
 
 
 SAMPLE = (0x1234, 0xBEEF, 0x00C8, [1, 2, 3, 4, 5, 6, 7, 0xFF], [0x11, 0, 0x33, 0, 0x55, 0, 0x77, 0x88])
@@ -345,128 +309,3 @@ def test_service_retransmission_repeats_only_the_ack(bench: Bench) -> None:
     (again,) = bench.vehicle.decode_datagram(bench.gcs.encode(request))
     repeat = bench.service.handle(again, GCS_ADDR, 5_500_000)
     assert [(o.msg.get_type(), o.msg.result) for o in repeat] == [("COMMAND_ACK", 0)]
-
-
-# --- the vehicle, real processes over UDP -------------------------------------------------------------------
-
-
-class Gcs:
-    """A raw-MAVLink ground station (255/190) on a UDP socket; every exchange ends on a PING sentinel."""
-
-    def __init__(self, port: int) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
-        self.vehicle = ("127.0.0.1", port)
-        self.codec = MavlinkCodec(GCS_SYS, GCS_COMP)
-        self.mav = self.codec.mav
-        self._ping_seq = 0
-
-    def close(self) -> None:
-        self.sock.close()
-
-    def _drain(self) -> None:
-        self.sock.setblocking(False)
-        try:
-            while True:
-                try:
-                    self.sock.recv(65535)
-                except BlockingIOError:
-                    return
-        finally:
-            self.sock.setblocking(True)
-
-    def exchange(self, msg: MAVLinkMessage, timeout_s: float = 5.0) -> list[tuple[MAVLinkMessage, bytes]]:
-        """Send ``msg`` then a PING (target 0/0); what the vehicle sent us until the PING came back, each
-        message with its datagram (one frame per datagram)."""
-        self._drain()
-        self.sock.sendto(self.codec.encode(msg), self.vehicle)
-        self._ping_seq += 1
-        seq = self._ping_seq
-        self.sock.sendto(self.codec.encode(self.mav.ping_encode(seq, seq, 0, 0)), self.vehicle)
-        out: list[tuple[MAVLinkMessage, bytes]] = []
-        deadline = time.monotonic() + timeout_s
-        while (remaining := deadline - time.monotonic()) > 0:
-            self.sock.settimeout(remaining)
-            try:
-                data = self.sock.recv(65535)
-            except TimeoutError:
-                break
-            for m in self.codec.decode_datagram(data):
-                if m.get_srcSystem() != VEHICLE[0]:
-                    continue
-                if m.get_type() == "PING" and m.seq == seq and m.target_system == GCS_SYS:
-                    return out
-                out.append((m, data))
-        raise AssertionError(f"PING sentinel not answered within {timeout_s} s; got {out[-20:]}")
-
-    def command(self, command: int, *params: float) -> list[tuple[MAVLinkMessage, bytes]]:
-        p = (*params, *([0.0] * (7 - len(params))))
-        return self.exchange(self.mav.command_long_encode(*VEHICLE, command, 0, *p))
-
-
-@dataclass
-class Sitl:
-    plant: Child
-    autopilot: Child
-    gcs: Gcs
-
-
-@pytest.fixture(scope="module")
-def sitl(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Sitl]:
-    out_dir: Path = tmp_path_factory.mktemp("protocol_version")
-    plant, port = start_plant(out_dir, "--seed", "5")
-    autopilot = start_autopilot(port, out_dir, "--gcs-port", "0", "--api-port", "0")
-    gcs: Gcs | None = None
-    try:
-        _, line = autopilot.wait_line(r"gcs link on 127\.0\.0\.1:\d+", 60.0)
-        gcs = Gcs(int(line.split("gcs link on 127.0.0.1:")[1].split(",")[0]))
-        gcs.exchange(gcs.mav.heartbeat_encode(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, 0))
-        yield Sitl(plant, autopilot, gcs)
-    finally:
-        if gcs is not None:
-            gcs.close()
-        autopilot.terminate()
-        plant.terminate()
-        for proc in (autopilot, plant):
-            try:
-                proc.wait(20.0)
-            finally:
-                proc.kill()
-
-
-def _check_sitl_reply(replies: list[tuple[MAVLinkMessage, bytes]], command: int) -> None:
-    mine = [
-        (m, raw)
-        for m, raw in replies
-        if m.get_type() == "PROTOCOL_VERSION"
-        or (m.get_type() == "COMMAND_ACK" and m.command == command and m.target_system == GCS_SYS)
-    ]
-    assert [m.get_type() for m, _ in mine] == ["COMMAND_ACK", "PROTOCOL_VERSION"], replies
-    ack, (version, raw) = mine[0][0], mine[1]
-    assert ack.result == mavlink2.MAV_RESULT_ACCEPTED
-    assert (ack.target_system, ack.target_component) == (GCS_SYS, GCS_COMP)
-    assert fields_of(version) == (200, 100, 200, [0] * 8, [0] * 8)
-    assert raw == expected_frame(version.get_seq(), *VEHICLE, fields_of(version))
-
-
-@pytest.mark.sitl
-def test_real_vehicle_answers_request_protocol_version(sitl: Sitl) -> None:
-    cmd = mavlink2.MAV_CMD_REQUEST_PROTOCOL_VERSION
-    _check_sitl_reply(sitl.gcs.command(cmd, 1), cmd)
-    assert sitl.autopilot.running, sitl.autopilot.text()
-
-
-@pytest.mark.sitl
-def test_real_vehicle_answers_request_message_300(sitl: Sitl) -> None:
-    cmd = mavlink2.MAV_CMD_REQUEST_MESSAGE
-    _check_sitl_reply(sitl.gcs.command(cmd, 300, NAN, NAN, NAN, NAN, NAN, 0), cmd)
-    assert sitl.autopilot.running, sitl.autopilot.text()
-
-
-@pytest.mark.sitl
-def test_real_vehicle_denies_request_protocol_version_with_param1_nan(sitl: Sitl) -> None:
-    cmd = mavlink2.MAV_CMD_REQUEST_PROTOCOL_VERSION
-    replies = [m for m, _ in sitl.gcs.command(cmd, NAN)]
-    acks = [m for m in replies if m.get_type() == "COMMAND_ACK" and m.command == cmd]
-    assert [a.result for a in acks] == [mavlink2.MAV_RESULT_DENIED], replies
-    assert not [m for m in replies if m.get_type() == "PROTOCOL_VERSION"], replies

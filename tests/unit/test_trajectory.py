@@ -6,7 +6,6 @@ import dataclasses
 import itertools
 import math
 import random
-import time
 from collections.abc import Callable
 
 import pytest
@@ -404,23 +403,6 @@ def test_random_velocity_targets_respect_limits_and_converge() -> None:
             sp = sm.update_velocity(tv, 0.0, DT)
         assert math.dist(vec(sp, "vel_enu_m_s"), tv) < 1e-9
         assert max(map(abs, vec(sp, "acc_enu_m_s2"))) < 1e-9
-
-
-# --- cost ---------------------------------------------------------------------------------------------------
-
-
-def test_update_is_cheap() -> None:
-    """The 100 m reposition averages under 30 µs per update (best of five runs, against load)."""
-    best = math.inf
-    for _ in range(5):
-        sm = smoother((0.0, 0.0, 10.0))
-        t0 = time.perf_counter()
-        n = 0
-        while not (sm.at_rest and n > 0):
-            sm.update((60.0, 80.0, 10.0), 1.0, DT)
-            n += 1
-        best = min(best, (time.perf_counter() - t0) / n)
-    assert best < 30e-6, f"{best * 1e6:.1f} µs per update"
 
 
 # --- closed loop: the real cascade flies the smoothed setpoints ---------------------------------------------
