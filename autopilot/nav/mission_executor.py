@@ -3,7 +3,7 @@
 Items (``autopilot.nav.mission``): NAV_WAYPOINT (param1 hold time [s], param2 acceptance radius [m],
 NaN/0 → ``NAV_ACC_RAD``, param4 yaw [deg], NaN → keep), NAV_TAKEOFF (climb to the item's altitude over
 the current position), NAV_LOITER_TIME (param1 time [s]), NAV_DELAY (param1 delay [s]),
-DO_CHANGE_SPEED (param2 speed [m/s], −1 → cruise), NAV_LAND and NAV_RETURN_TO_LAUNCH (hand over to the
+DO_CHANGE_SPEED (param2 speed [m/s], ≤ 0 → cruise), NAV_LAND and NAV_RETURN_TO_LAUNCH (hand over to the
 navigator's LAND / RTL). Camera, gimbal and ROI items are acknowledged and passed over.
 
 The executor reports progress the way MAVSDK reads it (``mavsdk-vehicle-interface.md`` §7):
@@ -199,7 +199,8 @@ class MissionExecutor(MissionRunner):
             return MissionGoto(active.target, yaw_now, self._speed)
         if cmd == Command.DO_CHANGE_SPEED:
             speed = item.param2
-            self._speed = None if not math.isfinite(speed) or speed < 0 else speed
+            # PX4 takes a speed <= 0 (−1: "no change", 0) as the cruise speed; 0 is no limit to fly by
+            self._speed = None if not math.isfinite(speed) or speed <= 0 else speed
             return None
         if cmd == Command.NAV_LAND:
             self._reached.append(item.seq)

@@ -180,11 +180,6 @@ def test_change_speed_applies_to_the_following_items_and_minus_one_restores_crui
     assert bench.executor.pop_reached() == [0, 1, 2]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="DO_CHANGE_SPEED 0 (stored: validate_item allows param2 >= 0) becomes speed_m_s 0.0, which the "
-    "setpoint smoother refuses with ValueError (see test_navigator_mission)",
-)
 def test_a_zero_speed_item_gives_no_zero_speed_limit() -> None:
     bench = Bench([command(0, Command.DO_CHANGE_SPEED, 1.0, 0.0), waypoint(1, geo(0.0, 10.0), 5.0)]).started()
     speed = bench.goto(T0_US, at((0.0, 0.0, 7.0))).speed_m_s

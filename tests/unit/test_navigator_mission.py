@@ -128,20 +128,15 @@ def test_a_speed_item_limits_the_legs_after_it() -> None:
     assert max(speed_xy(o) for o in second_leg) == pytest.approx(5.0, abs=1e-6)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=ValueError,
-    reason="DO_CHANGE_SPEED with speed 0 passes validate_item (param2 >= 0) and the executor hands speed "
-    "0.0 to the smoother, whose update raises ValueError ('vel_limit_xy_m_s must be finite and > 0'): "
-    "Navigator.update throws, which ends the flight core (PX4 treats speed <= 0 as the default speed)",
-)
-def test_a_zero_speed_item_does_not_break_the_navigator() -> None:
+def test_a_zero_speed_item_flies_at_the_cruise_speed() -> None:
+    # PX4 takes a speed <= 0 as the default speed; a speed limit of 0 would have nothing to fly by
     flight = Flight()
     flight.airborne(5.0)
-    flight.upload([command(0, Command.DO_CHANGE_SPEED, 1.0, 0.0), waypoint(1, flight.geo(0.0, 10.0), 5.0)])
+    flight.upload([command(0, Command.DO_CHANGE_SPEED, 1.0, 0.0), waypoint(1, flight.geo(0.0, 30.0), 5.0)])
     assert flight.nav.set_mode(FlightMode.AUTO_MISSION, flight.t_us, flight.state).ok
-    flight.run_until(lambda out: out.mode is not FlightMode.AUTO_MISSION, 60.0)
-    assert flight.pos == pytest.approx((0.0, 10.0, 5.0), abs=1e-6)
+    outs = flight.run_until(lambda out: out.mode is not FlightMode.AUTO_MISSION, 60.0)
+    assert flight.executor.pop_reached() == [0, 1]
+    assert max(speed_xy(o) for o in outs if o.setpoint is not None) == pytest.approx(5.0, abs=1e-6)  # cruise
 
 
 def test_leaving_the_mission_pauses_it_and_mission_again_resumes_at_the_current_item() -> None:
