@@ -1,11 +1,13 @@
-"""Benchmark of the flight core: one cascade + mixer step, and one 4 ms plant advance.
+"""Benchmark of the flight core: one cascade + mixer step, one 4 ms plant advance, one smoother step.
 
 Run: ``python tools/bench_core.py [--seconds S] [--frame x|+]``
 
-Both costs are measured side by side in one run, inside a real closed-loop flight (a 5 m step and a
-yaw turn), so branches, saturation and sub-steps are those of flight rather than of a toy input. Each
-call is timed on its own with ``perf_counter_ns``; the medians (and p90/p99) are printed together with
-the targets of issue 2 (cascade + mixer ≤ 40 µs, plant 4 ms advance ≤ 80 µs) and their ratios.
+The costs are measured side by side in one run: the cascade and the plant inside a real closed-loop
+flight (a 5 m step and a yaw turn), so branches, saturation and sub-steps are those of flight rather
+than of a toy input; the setpoint smoother over a 100 m reposition from rest to rest at the position
+loop's 50 Hz. Each call is timed on its own with ``perf_counter_ns``; the medians (and p90/p99) are
+printed with the targets (cascade + mixer ≤ 40 µs, plant 4 ms advance ≤ 80 µs, smoother ≤ 30 µs: each
+a share of a 4 ms period that leaves the rest to the estimator and telemetry) and their ratios.
 """
 
 from __future__ import annotations
@@ -19,13 +21,16 @@ import time
 from autopilot.airframe import Frame, load_builtin_vehicle
 from autopilot.control.cascade import Cascade
 from autopilot.messages import TrajectorySetpoint
+from autopilot.nav.trajectory import SetpointSmoother, SmootherLimits
 from autopilot.params import ParamStore
 from sitl.dynamics import Plant
 from sitl.inprocess import state_of
 
 TARGET_CASCADE_US = 40.0
 TARGET_PLANT_US = 80.0
+TARGET_SMOOTHER_US = 30.0
 CONTROL_PERIOD_S = 0.004
+POSITION_PERIOD_S = 0.02
 
 
 def _pct(values: list[float], q: float) -> float:
@@ -66,6 +71,28 @@ def run(frame: Frame, seconds: float, geometric: bool) -> tuple[list[float], lis
     return full_us, att_us, plant_us
 
 
+def run_smoother(repeats: int = 5) -> list[float]:
+    """Per-update µs of the setpoint smoother over a 100 m reposition (60 m east, 80 m north), rest to
+    rest, ``repeats`` times."""
+    limits = SmootherLimits.from_params(ParamStore())
+    out: list[float] = []
+    clock = time.perf_counter_ns
+    gc.disable()
+    try:
+        for _ in range(repeats):
+            sm = SetpointSmoother(limits)
+            sm.reset((0.0, 0.0, 10.0))
+            n = 0
+            while not (sm.at_rest and n > 0):
+                t0 = clock()
+                sm.update((60.0, 80.0, 10.0), 1.0, POSITION_PERIOD_S)
+                out.append((clock() - t0) / 1e3)
+                n += 1
+    finally:
+        gc.enable()
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Print the figures."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -86,12 +113,17 @@ def main(argv: list[str] | None = None) -> int:
             (f"plant advance 4 ms ({substeps} RK4 sub-steps)", plant, TARGET_PLANT_US),
         )
         for label, values, target in rows:
-            med = statistics.median(values)
-            print(
-                f"{label:40s} {med:7.1f}µs {_pct(values, 0.9):7.1f}µs {_pct(values, 0.99):7.1f}µs "
-                f"{target:6.0f}µs {med / target:14.2f}"
-            )
+            _row(label, values, target)
+    _row("setpoint smoother update (100 m move)", run_smoother(), TARGET_SMOOTHER_US)
     return 0
+
+
+def _row(label: str, values: list[float], target: float) -> None:
+    med = statistics.median(values)
+    print(
+        f"{label:40s} {med:7.1f}µs {_pct(values, 0.9):7.1f}µs {_pct(values, 0.99):7.1f}µs "
+        f"{target:6.0f}µs {med / target:14.2f}"
+    )
 
 
 if __name__ == "__main__":
