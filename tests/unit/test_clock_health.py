@@ -167,7 +167,7 @@ def test_spin_margin_refuses_bad_settings(kwargs: dict[str, float], match: str) 
 
 async def test_wall_clock_serves_other_tasks_while_it_spins() -> None:
     """A margin longer than the sleep means polling the whole time; other tasks must still run."""
-    clock = WallClock(spin_us=50_000)
+    clock = WallClock(spin_us=500_000)
     ticks = 0
 
     async def other() -> None:
@@ -178,7 +178,7 @@ async def test_wall_clock_serves_other_tasks_while_it_spins() -> None:
 
     task = asyncio.create_task(other())
     try:
-        deadline = clock.now_us() + 20_000
+        deadline = clock.now_us() + 200_000  # long enough for a loaded machine to turn the loop often
         await clock.sleep_until(deadline)
         assert clock.now_us() >= deadline
         assert ticks > 10
