@@ -13,6 +13,7 @@ from pathlib import Path
 
 from autopilot import runtime
 from autopilot.airframe import Frame, VehicleFileError, load_builtin_vehicle, load_vehicle
+from sitl import placement
 from sitl.bridge import PlantConfig, run_plant
 from sitl.demo import add_arguments as add_demo_arguments
 from sitl.demo import run_demo
@@ -131,16 +132,16 @@ async def _run_both(args: argparse.Namespace) -> int:
     log_dir: Path = args.log_dir or Path("logs") / f"run-{os.getpid()}"
     lockstep = args.speed_factor == 0.0
     try:
-        placement = runtime.place_pair(args.cpu, lockstep=lockstep, busy_poll=args.busy_poll)
+        where = placement.place_pair(args.cpu, lockstep=lockstep, busy_poll=args.busy_poll)
     except ValueError as exc:
         raise CliError(str(exc)) from None
-    line = placement.describe(lockstep=lockstep)
+    line = where.describe(lockstep=lockstep)
     if line is not None:
         print(line, flush=True)
     pair = await start_pair(
         log_dir,
-        cpu=placement.cpu,
-        busy_poll=(*placement.busy, runtime.BUSY_POLL_US) if placement.busy is not None else None,
+        cpu=where.cpu,
+        busy_poll=(*where.busy, placement.BUSY_POLL_US) if where.busy is not None else None,
         frame=args.frame,
         vehicle=args.vehicle,
         instance=args.instance,

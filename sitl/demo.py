@@ -24,7 +24,7 @@ from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.mission import MissionAsync, MissionItem, MissionPlan
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
-from autopilot import runtime
+from sitl import placement
 from sitl.runner import ProcessPair, start_pair
 
 SURVEY_ENU_M: tuple[tuple[float, float], ...] = (
@@ -157,7 +157,7 @@ async def run_demo(args: argparse.Namespace) -> int:
     log_dir: Path = args.log_dir or Path("logs") / f"demo-{os.getpid()}"
     try:
         # one shared CPU in lockstep: the other is left to MAVSDK, a wall-clock client
-        cpu = runtime.place_pair(args.cpu, lockstep=args.speed_factor == 0.0, auto_busy=False).cpu
+        cpu = placement.place_pair(args.cpu, lockstep=args.speed_factor == 0.0, auto_busy=False).cpu
     except ValueError as exc:
         print(f"sitl demo: error: {exc}", file=sys.stderr)
         return 2

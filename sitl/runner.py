@@ -77,7 +77,7 @@ async def start_pair(
 ) -> ProcessPair:
     """Start the plant on a free port, then the autopilot against it; return once both are up.
 
-    ``cpu``: pin both processes to this CPU (what a lockstep pair wants, see :mod:`autopilot.runtime`).
+    ``cpu``: pin both processes to this CPU (what a lockstep pair wants, see :mod:`sitl.placement`).
     ``busy_poll``: (plant CPU, autopilot CPU, µs) — one CPU each, both polling their sockets that long.
     """
     log_dir.mkdir(parents=True, exist_ok=True)

@@ -24,7 +24,7 @@ the window (UDP handshake, estimator start, first-call warm-up). Each single run
 the price of two busy cores), what ``sitl run`` does in lockstep when two CPUs are idle, as on this
 benchmark's otherwise idle machine; ``one-cpu`` both processes pinned to one CPU with the uvloop event
 loop, what it does otherwise; ``one-cpu-asyncio`` the same on plain asyncio's loop; ``unpinned`` left
-to the scheduler (cross-core wake-ups). ``autopilot.runtime`` explains the choice.
+to the scheduler (cross-core wake-ups). ``sitl.placement`` explains the choice.
 
 **Real time** (plant ``--speed-factor 1`` with ``--step-us`` = one control period; autopilot
 ``--clock wall --rate R`` for D simulated ≈ wall seconds, hovering at 10 m): tick lateness p50/p99/max and

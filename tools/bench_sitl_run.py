@@ -17,6 +17,7 @@ from typing import Any
 from benchlib import BenchError, Tree, last_truth_alt, proc_cpu_s, read_json
 
 from autopilot import runtime
+from sitl import placement
 from sitl.supervisor import Child, ChildError, Mark, children, python_command
 
 SCRIPT = "0:0,0,10"
@@ -46,7 +47,7 @@ class RunResult:
     plant: dict[str, Any]
     autopilot_exit_reason: str
     spin_margin_us: int | None = None
-    steal_cores: float = 0.0  # hypervisor steal over the run, in cores (runtime.host_steal_s)
+    steal_cores: float = 0.0  # hypervisor steal over the run, in cores (placement.host_steal_s)
 
     @property
     def speed_x(self) -> float:
@@ -88,7 +89,7 @@ class Marginal:
 
 @dataclass(frozen=True, slots=True)
 class Setup:
-    """How a pair is run: CPUs, event loop, busy polling (see ``autopilot.runtime``), parameters."""
+    """How a pair is run: CPUs, event loop, busy polling (see ``sitl.placement``), parameters."""
 
     label: str
     plant_cpu: int | None
@@ -107,8 +108,8 @@ class Setup:
 def lockstep_setups() -> dict[str, Setup]:
     """The lockstep setups the benchmark knows, in ``sitl run``'s order of preference: on two idle CPUs
     it busy-polls (``two-cpu-busy``), otherwise both share one CPU (``one-cpu``)."""
-    one = runtime.lockstep_cpu()
-    busy = runtime.busy_pair_cpus()
+    one = placement.lockstep_cpu()
+    busy = placement.busy_pair_cpus()
     setups: dict[str, Setup] = {}
     if busy is not None:
         setups["two-cpu-busy"] = Setup(
@@ -116,7 +117,7 @@ def lockstep_setups() -> dict[str, Setup]:
             busy[0],
             busy[1],
             "uvloop",
-            runtime.BUSY_POLL_US,
+            placement.BUSY_POLL_US,
         )
     setups["one-cpu"] = Setup(f"one CPU ({one}) [sitl run, CPUs not idle]", one, one, "uvloop")
     setups["one-cpu-asyncio"] = Setup(f"one CPU ({one}), asyncio loop", one, one, "asyncio")
@@ -181,7 +182,7 @@ def run_pair(
         frame, duration_s, realtime=realtime, rate_hz=rate_hz, summary_json=plant_json, setup=setup
     )
     flight_timeout_s = 30.0 + (1.5 * duration_s if realtime else 3.0 * duration_s)
-    steal0, t0 = runtime.host_steal_s(), time.monotonic()
+    steal0, t0 = placement.host_steal_s(), time.monotonic()
     with children() as kids:
         plant = Child("plant", plant_cmd, cwd=tree.path, env=tree.env())
         kids.append(plant)
@@ -231,7 +232,7 @@ def run_pair(
         if not plant.wait(STOP_TIMEOUT_S):
             raise BenchError(f"plant ignored SIGTERM for {STOP_TIMEOUT_S:g} s\n{plant.tail()}")
         plant_summary = read_json(plant_json, plant)
-    steal_cores = (runtime.host_steal_s() - steal0) / max(1e-9, time.monotonic() - t0)
+    steal_cores = (placement.host_steal_s() - steal0) / max(1e-9, time.monotonic() - t0)
     wall_s = end.t_s - start.t_s
 
     def cpu(kid: Child) -> tuple[float, bool]:

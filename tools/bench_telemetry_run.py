@@ -23,7 +23,7 @@ from typing import Any, cast
 
 from benchlib import REPO, BenchError, Tree, cpu_delta_s, descendants, last_truth_alt, proc_table, read_json
 
-from autopilot import runtime
+from sitl import placement
 from sitl.supervisor import Child, ChildError, Mark, children, python_command
 
 SCRIPT_PATH = Path(__file__).resolve().parent / "bench_telemetry.py"  # runs the clients
@@ -171,7 +171,7 @@ def run_case(tree: Tree, case: str, frame: str, duration_s: float, log_dir: Path
     mavsdk: Child | None = None
 
     def probe(tag: str) -> dict[str, Any]:  # in the reader thread, as the line arrives
-        sample = {"procs": proc_table(), "sinks": dict(sinks.counts), "steal": runtime.host_steal_s()}
+        sample = {"procs": proc_table(), "sinks": dict(sinks.counts), "steal": placement.host_steal_s()}
         if mavsdk is not None:
             mavsdk.send_line(tag)  # it answers "counts <tag> {...}"
         return sample

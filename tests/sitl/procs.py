@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from autopilot import runtime
+from sitl import placement
 from sitl.supervisor import Child
 
 PYTHON = sys.executable
@@ -26,9 +26,9 @@ def spawn(args: list[str], name: str) -> Child:
     return Child(name, [PYTHON, *args], cwd=REPO)
 
 
-# Plant and autopilot share one CPU, as `sitl run` does in lockstep (autopilot.runtime explains why);
+# Plant and autopilot share one CPU, as `sitl run` does in lockstep (sitl.placement explains why);
 # the test process, MAVSDK and MAVProxy keep the other CPUs.
-PAIR_CPU = runtime.lockstep_cpu()
+PAIR_CPU = placement.lockstep_cpu()
 
 
 def wall_client_params(out_dir: Path) -> tuple[str, ...]:

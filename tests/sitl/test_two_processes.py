@@ -18,6 +18,7 @@ import pytest
 
 from autopilot import runtime
 from autopilot.mavlink.codec import MavlinkCodec
+from sitl import placement
 from tests.sitl.procs import (
     attitude_error_deg,
     fly,
@@ -363,7 +364,7 @@ def test_sitl_run_busy_poll_flies_on_two_cpus(tmp_path: Path) -> None:
 @pytest.mark.skipif(len(runtime.allowed_cpus()) < 2, reason="busy polling needs two CPUs")
 def test_auto_placement_does_not_busy_poll_next_to_a_busy_process() -> None:
     """`--cpu auto` busy-polls only on two idle CPUs: with a spinning process on one of them it shares one."""
-    pair = runtime.busy_pair_cpus()
+    pair = placement.busy_pair_cpus()
     assert pair is not None
     spinner = subprocess.Popen(
         [
@@ -376,7 +377,7 @@ def test_auto_placement_does_not_busy_poll_next_to_a_busy_process() -> None:
     try:
         assert spinner.stdout is not None
         spinner.stdout.readline()  # pinned and about to spin
-        assert runtime.idle_busy_pair(sample_s=0.3) is None
+        assert placement.idle_busy_pair(sample_s=0.3) is None
     finally:
         spinner.kill()
         spinner.wait(10.0)

@@ -9,6 +9,7 @@ import sys
 import pytest
 
 from autopilot import runtime
+from sitl import placement
 
 
 def test_raise_priority_sets_the_niceness_or_reports_that_it_could_not() -> None:
@@ -34,11 +35,11 @@ def test_niceness_outside_the_linux_range_is_refused(value: int) -> None:
 
 
 def test_placement_without_busy_polling_shares_one_cpu_in_lockstep_and_none_in_real_time() -> None:
-    assert runtime.place_pair("auto", lockstep=True, auto_busy=False) == runtime.PairPlacement(
-        runtime.lockstep_cpu(), None
+    assert placement.place_pair("auto", lockstep=True, auto_busy=False) == placement.PairPlacement(
+        placement.lockstep_cpu(), None
     )
-    assert runtime.place_pair("auto", lockstep=False) == runtime.PairPlacement(None, None)
-    assert runtime.place_pair("none", lockstep=True) == runtime.PairPlacement(None, None)
+    assert placement.place_pair("auto", lockstep=False) == placement.PairPlacement(None, None)
+    assert placement.place_pair("none", lockstep=True) == placement.PairPlacement(None, None)
 
 
 @pytest.mark.parametrize(
@@ -53,4 +54,4 @@ def test_bad_placements_are_refused_naming_the_option(
     choice: str, lockstep: bool, busy_poll: bool, message: str
 ) -> None:
     with pytest.raises(ValueError, match=message):
-        runtime.place_pair(choice, lockstep=lockstep, busy_poll=busy_poll)
+        placement.place_pair(choice, lockstep=lockstep, busy_poll=busy_poll)
