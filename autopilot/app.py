@@ -70,6 +70,9 @@ class AppConfig:
         busy_poll_us: in lockstep, after a tick poll the simulator socket for the next sensor datagram
             for up to this long [µs] before sleeping in the event loop (0: never); see
             :func:`autopilot.runtime.busy_poll` for why, and the cost (a busy core).
+        origin_lla: geodetic origin of the local frame ``(lat [deg], lon [deg], alt [m AMSL])``, as
+            PX4's ``commander set_ekf_origin`` sets it (None: the first GPS fix; with ``ground_truth``
+            the first truth sample).
     """
 
     vehicle: Vehicle
@@ -86,6 +89,7 @@ class AppConfig:
     links: tuple[LinkConfig, ...] = ()
     params_file: Path | None = None
     busy_poll_us: int = 0
+    origin_lla: tuple[float, float, float] | None = None
 
 
 def loop_wall_clock(params: ParamStore, period_us: int) -> WallClock:
@@ -107,7 +111,12 @@ class FlightController:
         sysid = 1 + config.instance
         script = SetpointScript(config.script) if config.script else None
         self.core = FlightCore(
-            config.vehicle, p, lockstep=config.lockstep, ground_truth=config.ground_truth, script=script
+            config.vehicle,
+            p,
+            lockstep=config.lockstep,
+            ground_truth=config.ground_truth,
+            script=script,
+            origin_lla=config.origin_lla,
         )
         self.clock: LockstepClock | WallClock = (
             LockstepClock() if config.lockstep else loop_wall_clock(p, self.core.period_us)

@@ -6,15 +6,18 @@ import argparse
 import asyncio
 import contextlib
 import logging
+import os
 import signal
 import sys
 import tomllib
+from collections.abc import Mapping
 from pathlib import Path
 
 from autopilot import runtime
 from autopilot.airframe import Frame, Vehicle, VehicleFileError, load_builtin_vehicle, load_vehicle
 from autopilot.app import AppConfig, FlightController
-from autopilot.mavlink.link import LinkConfig
+from autopilot.home import ENV_VARS, HomeError, join_home_values, resolve_home
+from autopilot.mavlink.link import LinkBindError, LinkConfig
 from autopilot.params import ParamError, ParamStore, load_params
 from autopilot.setpoint_script import ScriptError, parse_script
 
@@ -108,6 +111,15 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--sim", help="simulator HOST:PORT (default 127.0.0.1:4560+N)")
     ap.add_argument("--params", type=Path, help="TOML file of parameter values")
     ap.add_argument(
+        "--home",
+        metavar="LAT,LON,ALT",
+        help=(
+            "geodetic origin of the local frame [deg, deg, m AMSL] instead of the first GPS fix, like "
+            f"PX4's 'commander set_ekf_origin' (default: {'/'.join(ENV_VARS)} if set; "
+            "--home=-33.87,151.21,40 and --home -33.87,151.21,40 both work)"
+        ),
+    )
+    ap.add_argument(
         "--clock",
         choices=["lockstep", "wall"],
         default="lockstep",
@@ -153,8 +165,9 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def config_from_args(args: argparse.Namespace) -> AppConfig:
-    """Validate the arguments into an :class:`AppConfig`."""
+def config_from_args(args: argparse.Namespace, environ: Mapping[str, str] | None = None) -> AppConfig:
+    """Validate the arguments (and the ``PX4_HOME_*`` variables of ``environ``, default the process
+    environment, when there is no ``--home``) into an :class:`AppConfig`."""
     if args.instance < 0 or args.instance > 200:
         raise CliError("--instance must be in 0..200")
     if args.params and args.params_file:
@@ -181,6 +194,10 @@ def config_from_args(args: argparse.Namespace) -> AppConfig:
         raise CliError(str(exc)) from None
     if args.duration is not None and not args.duration > 0:
         raise CliError("--duration must be > 0")
+    try:
+        origin = resolve_home(args.home, os.environ if environ is None else environ)
+    except HomeError as exc:
+        raise CliError(str(exc)) from None
     return AppConfig(
         vehicle=vehicle_from_args(args.vehicle, args.frame),
         params=params,
@@ -195,6 +212,7 @@ def config_from_args(args: argparse.Namespace) -> AppConfig:
         links=links_from_args(args),
         params_file=args.params_file,
         busy_poll_us=args.busy_poll_us,
+        origin_lla=origin,
     )
 
 
@@ -210,7 +228,7 @@ async def _main_async(config: AppConfig) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``autopilot`` console script."""
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(join_home_values(sys.argv[1:] if argv is None else argv))
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO,
         stream=sys.stderr,
@@ -236,7 +254,11 @@ def main(argv: list[str] | None = None) -> int:
                 "wall clock: could not set niceness %d (needs root or CAP_SYS_NICE); loop timing may suffer",
                 nice,
             )
-    runtime.run(_main_async(config), args.event_loop)
+    try:
+        runtime.run(_main_async(config), args.event_loop)
+    except LinkBindError as exc:  # a port in use (another vehicle on this instance): one line, no traceback
+        print(f"autopilot: error: {exc}", file=sys.stderr)
+        return 1
     return 0
 
 

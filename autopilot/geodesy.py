@@ -25,6 +25,7 @@ _A_M = float(_WGS84.semimajor_axis)
 _E2 = float(_WGS84.eccentricity) ** 2
 _LAT_TOL_RAD = 1e-13  # 0.6 µm on the ground
 _MAX_ITERATIONS = 10
+_POLE_COS = 1e-3  # |cos φ| below this (within 0.06° of a pole): the height formula without p / cos φ
 
 
 class LocalFrame:
@@ -39,7 +40,7 @@ class LocalFrame:
     __slots__ = ("_cl", "_cp", "_ecef0", "_sl", "_sp", "alt_m", "lat_deg", "lon_deg")
 
     def __init__(self, lat_deg: float, lon_deg: float, alt_m: float) -> None:
-        if not (-90.0 < lat_deg < 90.0 and -180.0 <= lon_deg <= 180.0 and math.isfinite(alt_m)):
+        if not (-90.0 <= lat_deg <= 90.0 and -180.0 <= lon_deg <= 180.0 and math.isfinite(alt_m)):
             raise ValueError(f"bad origin {lat_deg}, {lon_deg}, {alt_m}")
         self.lat_deg, self.lon_deg, self.alt_m = lat_deg, lon_deg, alt_m
         x0, y0, z0 = pymap3d.geodetic2ecef(lat_deg, lon_deg, alt_m)
@@ -74,7 +75,7 @@ class LocalFrame:
         for _ in range(_MAX_ITERATIONS):
             s = math.sin(lat)
             big_n = _A_M / math.sqrt(1.0 - _E2 * s * s)
-            h = p / math.cos(lat) - big_n
+            h = _height(p, z, lat, s, big_n)
             new = math.atan2(z, p * (1.0 - _E2 * big_n / (big_n + h)))
             done = abs(new - lat) < _LAT_TOL_RAD
             lat = new
@@ -82,5 +83,17 @@ class LocalFrame:
                 break
         s = math.sin(lat)
         big_n = _A_M / math.sqrt(1.0 - _E2 * s * s)
-        h = p / math.cos(lat) - big_n
+        h = _height(p, z, lat, s, big_n)
         return (math.degrees(lat), math.degrees(math.atan2(y, x)), h)
+
+
+def _height(p: float, z: float, lat: float, sin_lat: float, big_n: float) -> float:
+    """Ellipsoidal height of the ECEF point (p = √(x² + y²), z) at geodetic latitude ``lat`` [rad].
+
+    ``p / cos φ − N`` everywhere but within :data:`_POLE_COS` of a pole, where it divides 0 by 0; there
+    ``p cos φ + z sin φ − N (1 − e² sin² φ)``, the same height without the division.
+    """
+    c = math.cos(lat)
+    if abs(c) > _POLE_COS:
+        return p / c - big_n
+    return p * c + z * sin_lat - big_n * (1.0 - _E2 * sin_lat * sin_lat)

@@ -50,6 +50,7 @@ from autopilot.mavlink.hil import (
     pack_hil_gps,
     pack_hil_state_quaternion,
 )
+from autopilot.mavlink.link import LinkBindError
 from autopilot.messages import ActuatorOutputs
 from sitl.dynamics import FloatArray, Plant, PlantState, plant_array
 from sitl.sensors import Home, SensorNoise, SensorSuite
@@ -287,9 +288,12 @@ class PlantServer:
         sock.setblocking(False)
         try:
             sock.bind((cfg.host, cfg.port))
-        except OSError:
+        except OSError as exc:
             sock.close()
-            raise
+            raise LinkBindError(
+                f"simulator link cannot bind UDP {cfg.host}:{cfg.port}: {exc.strerror or exc} "
+                "(another plant on it? see --instance, --port)"
+            ) from exc
         transport, _ = await loop.create_datagram_endpoint(lambda: _Protocol(self), sock=sock)
         self._sock = sock
         self._link.transport = transport

@@ -13,11 +13,13 @@ from pathlib import Path
 
 from autopilot import runtime
 from autopilot.airframe import Frame, VehicleFileError, load_builtin_vehicle, load_vehicle
+from autopilot.home import HomeError, Lla, join_home_values, resolve_home
+from autopilot.mavlink.link import LinkBindError
 from sitl import placement
 from sitl.bridge import PlantConfig, run_plant
 from sitl.demo import add_arguments as add_demo_arguments
 from sitl.demo import run_demo
-from sitl.runner import start_pair
+from sitl.runner import HOME_HELP, ChildStartError, start_pair
 from sitl.sensors import DEFAULT_HOME, Home, SensorNoise
 
 
@@ -25,21 +27,24 @@ class CliError(ValueError):
     """Bad command-line input; printed as one line, exit status 2."""
 
 
-def _home(text: str | None) -> Home:
-    if text is None:
-        return DEFAULT_HOME
+def resolve_home_arg(text: str | None) -> Lla | None:
+    """``--home``, else ``PX4_HOME_LAT/LON/ALT``, else None (the default home), checked."""
     try:
-        lat, lon, alt = (float(v) for v in text.split(","))
-        return Home(lat, lon, alt)
-    except ValueError as exc:
-        raise CliError(f"--home {text!r}: expected LAT,LON,ALT in range ({exc})") from None
+        return resolve_home(text, os.environ)
+    except HomeError as exc:
+        raise CliError(str(exc)) from None
+
+
+def _home(text: str | None) -> Home:
+    home = resolve_home_arg(text)
+    return DEFAULT_HOME if home is None else Home(*home)
 
 
 def _add_common(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--frame", choices=["x", "+"], default="x", help="built-in vehicle (default x)")
     ap.add_argument("--vehicle", help="vehicle TOML file (overrides --frame)")
     ap.add_argument("--instance", type=int, default=0, help="instance N (plant port 4560+N)")
-    ap.add_argument("--home", help="LAT,LON,ALT of the local origin (default PX4's Zurich home)")
+    ap.add_argument("--home", metavar="LAT,LON,ALT", help=HOME_HELP)
     ap.add_argument("--seed", type=int, default=0, help="seed of all sensor noise (bit-for-bit reproducible)")
     ap.add_argument(
         "--speed-factor",
@@ -131,6 +136,7 @@ async def _run_both(args: argparse.Namespace) -> int:
     """Start plant then autopilot as child processes; stop both on Ctrl-C/SIGTERM or at the end."""
     log_dir: Path = args.log_dir or Path("logs") / f"run-{os.getpid()}"
     lockstep = args.speed_factor == 0.0
+    home = resolve_home_arg(args.home)  # checked here, before any child starts
     try:
         where = placement.place_pair(args.cpu, lockstep=lockstep, busy_poll=args.busy_poll)
     except ValueError as exc:
@@ -147,7 +153,7 @@ async def _run_both(args: argparse.Namespace) -> int:
         instance=args.instance,
         seed=args.seed,
         speed_factor=args.speed_factor,
-        home=args.home,
+        home=home,
         no_noise=args.no_noise,
         script=args.script,
         duration_s=args.duration,
@@ -173,7 +179,7 @@ async def _run_both(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``sitl`` console script."""
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(join_home_values(sys.argv[1:] if argv is None else argv))
     logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="plant: %(levelname)s %(message)s")
     try:
         if args.command == "plant":
@@ -191,6 +197,9 @@ def main(argv: list[str] | None = None) -> int:
     except CliError as exc:
         print(f"sitl: error: {exc}", file=sys.stderr)
         return 2
+    except (ChildStartError, LinkBindError) as exc:  # one line, no traceback
+        print(f"sitl: error: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

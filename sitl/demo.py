@@ -24,8 +24,9 @@ from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.mission import MissionAsync, MissionItem, MissionPlan
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
+from autopilot.home import join_home_values, resolve_home
 from sitl import placement
-from sitl.runner import ProcessPair, start_pair
+from sitl.runner import HOME_HELP, ProcessPair, start_pair
 
 SURVEY_ENU_M: tuple[tuple[float, float], ...] = (
     (0.0, 30.0),
@@ -45,6 +46,7 @@ class Track:
     max_tracking_error_m: float = 0.0
     landing_error_m: float = math.nan
     flight_time_s: float = 0.0
+    home: tuple[float, float, float] | None = None  # HOME_POSITION as MAVSDK reports it
 
 
 def _segment_distance(p: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
@@ -79,6 +81,7 @@ async def fly_survey(api_port: int, out: Track) -> None:
                 home = h
                 break
         assert home is not None
+        out.home = (home.latitude_deg, home.longitude_deg, home.absolute_altitude_m)
         await action.set_takeoff_altitude(ALTITUDE_M)
         await action.arm()
         t_start = time.monotonic()
@@ -158,12 +161,14 @@ async def run_demo(args: argparse.Namespace) -> int:
     try:
         # one shared CPU in lockstep: the other is left to MAVSDK, a wall-clock client
         cpu = placement.place_pair(args.cpu, lockstep=args.speed_factor == 0.0, auto_busy=False).cpu
-    except ValueError as exc:
+        home = resolve_home(args.home, os.environ)  # checked before any child starts
+    except ValueError as exc:  # a bad --cpu, or a HomeError
         print(f"sitl demo: error: {exc}", file=sys.stderr)
         return 2
     pair: ProcessPair = await start_pair(
         log_dir,
         frame=args.frame,
+        home=home,
         seed=args.seed,
         speed_factor=args.speed_factor,
         quiet=not args.verbose,
@@ -181,6 +186,9 @@ async def run_demo(args: argparse.Namespace) -> int:
     print()
     print("summary")
     print(f"  frame                 {args.frame}")
+    if track.home is not None:
+        lat, lon, alt = track.home
+        print(f"  home                  {lat:.7f}, {lon:.7f}, {alt:.1f} m (HOME_POSITION)")
     print(f"  flight time           {track.flight_time_s:7.1f} s wall (speed factor {args.speed_factor:g})")
     print(f"  distance flown        {track.distance_m:7.1f} m")
     print(f"  max tracking error    {track.max_tracking_error_m:7.2f} m (from the straight survey legs)")
@@ -193,6 +201,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     """Options of ``sitl demo``."""
     ap.add_argument("--frame", choices=["x", "+"], default="x")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--home", metavar="LAT,LON,ALT", help=HOME_HELP)
     ap.add_argument("--speed-factor", type=float, default=0.0, help="0 = lockstep as fast as possible")
     ap.add_argument(
         "--cpu",
@@ -207,7 +216,7 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m sitl.demo``."""
     ap = argparse.ArgumentParser(prog="sitl demo", description=__doc__.splitlines()[0])
     add_arguments(ap)
-    return asyncio.run(run_demo(ap.parse_args(argv)))
+    return asyncio.run(run_demo(ap.parse_args(join_home_values(sys.argv[1:] if argv is None else argv))))
 
 
 if __name__ == "__main__":

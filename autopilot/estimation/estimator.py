@@ -35,9 +35,10 @@ A controller that wants the output before the filter work can split :meth:`Estim
 this to keep the filter off the sensor-to-actuator path. Either way the filter runs the same
 sequence of operations.
 
-The origin is set with :meth:`Estimator.set_origin` or, failing that, taken from the first fix. Until
-one is known the magnetic reference is the field at ``mag_reference_*`` (the SITL home); when the
-origin arrives, the attitude is turned by the change in reference declination.
+The origin is set with :meth:`Estimator.set_origin` (or the constructor's ``origin_lla``) or, failing
+that, taken from the first fix. Until one is known the magnetic reference is the field at
+``mag_reference_*`` (the SITL home); when the origin arrives, the attitude is turned by the change in
+reference declination.
 """
 
 from __future__ import annotations
@@ -71,6 +72,9 @@ class Estimator(SensorFusion):
 
     Args:
         config: tuning constants (defaults match the SITL plant's sensors).
+        origin_lla: the local ENU origin ``(lat [deg], lon [deg], alt [m AMSL])``, as PX4's
+            ``commander set_ekf_origin`` / SET_GPS_GLOBAL_ORIGIN sets it, instead of the first GPS fix
+            (see :meth:`set_origin`; it survives :meth:`reset`). None (the default): the first fix.
     """
 
     __slots__ = (
@@ -94,7 +98,11 @@ class Estimator(SensorFusion):
         "_work_due",
     )
 
-    def __init__(self, config: EstimatorConfig | None = None) -> None:
+    def __init__(
+        self,
+        config: EstimatorConfig | None = None,
+        origin_lla: tuple[float, float, float] | None = None,
+    ) -> None:
         self._cfg = config or EstimatorConfig()
         self._att = AttitudeMekf(self._cfg)
         self._pos = PositionKf(self._cfg)
@@ -108,6 +116,8 @@ class Estimator(SensorFusion):
             self._cfg.mag_reference_lat_deg, self._cfg.mag_reference_lon_deg, self._cfg.mag_reference_alt_m
         )
         self._clear()
+        if origin_lla is not None:
+            self.set_origin(*origin_lla)
 
     def _clear(self) -> None:
         """Counters, buffers and timing back to their initial values (filters untouched)."""

@@ -55,6 +55,10 @@ class TlogWriter:
             self._file = None
 
 
+class LinkBindError(OSError):
+    """A link's UDP address could not be bound; the message is one line naming the link and address."""
+
+
 @dataclass(frozen=True, slots=True)
 class LinkConfig:
     """Where a link listens and sends.
@@ -103,11 +107,23 @@ class MavlinkUdpLink:
         return tuple(self._peers)
 
     async def open(self) -> None:
-        """Bind the socket."""
+        """Bind the socket.
+
+        Raises:
+            LinkBindError: the address is taken (another vehicle of the same instance) or not ours.
+        """
         loop = asyncio.get_running_loop()
-        transport, _ = await loop.create_datagram_endpoint(
-            lambda: _Protocol(self), local_addr=self.config.bind
-        )
+        try:
+            transport, _ = await loop.create_datagram_endpoint(
+                lambda: _Protocol(self), local_addr=self.config.bind
+            )
+        except OSError as exc:
+            host, port = self.config.bind
+            cause = exc.__cause__ if isinstance(exc.__cause__, OSError) else exc
+            raise LinkBindError(
+                f"{self.config.name} link cannot bind UDP {host}:{port}: {cause.strerror or cause} "
+                "(another vehicle on it? see --instance, --gcs-port, --api-port)"
+            ) from exc
         self._transport = transport
         host, port = transport.get_extra_info("sockname")[:2]
         self.local_address = (str(host), int(port))

@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -21,9 +22,10 @@ PYTHON = sys.executable
 REPO = Path(__file__).resolve().parents[2]
 
 
-def spawn(args: list[str], name: str) -> Child:
-    """Start ``python args…`` from the repository root, its output collected by the shared supervisor."""
-    return Child(name, [PYTHON, *args], cwd=REPO)
+def spawn(args: list[str], name: str, env: dict[str, str] | None = None) -> Child:
+    """Start ``python args…`` from the repository root, its output collected by the shared supervisor
+    (``env``: variables added to this environment)."""
+    return Child(name, [PYTHON, *args], cwd=REPO, env=dict(os.environ, **(env or {})))
 
 
 # Plant and autopilot share one CPU, as `sitl run` does in lockstep (sitl.placement explains why);

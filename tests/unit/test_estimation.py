@@ -680,3 +680,26 @@ def test_local_enu_matches_pymap3d() -> None:
         h = h0 + rng.uniform(-500.0, 500.0)
         expected = pymap3d.geodetic2enu(lat, lon, h, lat0, lon0, h0)
         assert frame.enu(lat, lon, h) == pytest.approx([float(c) for c in expected], abs=1e-6)
+
+
+def test_constructor_origin_is_the_set_origin_and_none_is_the_default(hover20: list[Truth]) -> None:
+    """``Estimator(origin_lla=…)`` (the autopilot's ``--home``) flies the same filter as ``set_origin``
+    right after construction; ``origin_lla=None`` is bit for bit the estimator without the argument."""
+    stream = sensor_stream(hover20[:2500], seed=9)
+    given, explicit = Estimator(origin_lla=HOME), estimator_at_home()
+    assert given.status().origin_lla == HOME  # before any fix
+    assert run(given, stream) == run(explicit, stream)
+    assert given.status() == explicit.status()
+    given.reset()
+    assert given.status().origin_lla == HOME  # survives reset(), like set_origin
+    default, none = Estimator(), Estimator(origin_lla=None)
+    states = run(default, stream)
+    assert run(none, stream) == states
+    assert none.status() == default.status()
+    assert default.status().origin_lla != HOME  # the first fix, not the home
+
+
+@pytest.mark.parametrize("origin", [(90.5, 0.0, 0.0), (0.0, -180.5, 0.0), (0.0, 0.0, math.nan)])
+def test_constructor_origin_out_of_range_is_refused(origin: tuple[float, float, float]) -> None:
+    with pytest.raises(ValueError, match="invalid origin"):
+        Estimator(origin_lla=origin)

@@ -39,3 +39,15 @@ def test_north_is_north_and_up_is_up() -> None:
 def test_bad_origin_is_refused() -> None:
     with pytest.raises(ValueError, match="bad origin"):
         LocalFrame(95.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("origin", [(90.0, 0.0, 0.0), (-90.0, 151.21, 2800.0), (89.9999, -70.0, 5.0)])
+@pytest.mark.parametrize("enu", [(0.0, 0.0, 0.0), (8.0, 6.0, 3.0), (-300.0, 120.0, -2.0)])
+def test_a_home_at_or_beside_a_pole_works(origin: tuple[float, float, float], enu: tuple[float, ...]) -> None:
+    """At a pole ``p / cos φ`` is 0 / 0: the height comes from the formula without the division."""
+    frame = LocalFrame(*origin)
+    lat, lon, alt = frame.enu_to_geodetic(*enu)
+    ref_lat, _, ref_alt = pymap3d.enu2geodetic(*enu, *origin)
+    assert lat == pytest.approx(float(ref_lat), abs=1e-9)
+    assert alt == pytest.approx(float(ref_alt), abs=1e-4)
+    assert frame.geodetic_to_enu(lat, lon, alt) == pytest.approx(enu, abs=1e-4)
