@@ -20,6 +20,15 @@ quadcopter without payload can safely acknowledge and skip (§7: "ack and skip
 ``MAV_MISSION_UNSUPPORTED`` at upload, so the operator learns it on the ground instead of in the air.
 NaN in param1..4 means "unset / use default" for many commands and is accepted
 (``safety-and-security.md`` §1.3: "Do not reject NaN blindly"); ±Inf never is.
+
+A fence circle of radius 0 is accepted: MAVSDK's ``GeofenceData`` carries polygons *and* circles, and
+its official ``examples/geofence.py`` uploads ``Circle(Point(0, 0), 0, INCLUSION)`` as the placeholder
+"if you don't want to set the circular geofence". PX4 stores a circle's radius as sent
+(``src/modules/mavlink/mavlink_mission.cpp``, ``parse_mavlink_mission_item``: ``circle_radius =
+param1``, no check) and, when it builds its fence, drops every area that does not contain home
+(``src/modules/navigator/geofence.cpp``, ``_updateFence`` → ``checkHomeRequirementsForGeofence``;
+``insideCircle`` is ``d² < r²``, false for every point when r = 0): the placeholder is stored and
+returned, never an area. This vehicle keeps fences verbatim and enforces none, so neither can it.
 """
 
 from __future__ import annotations
@@ -343,7 +352,8 @@ def validate_item(item: MissionItem) -> Rejection | None:
     4. the frame: positional commands need a global frame 0/3/5/6, the others 2 (MISSION) or a global
        frame; terrain frames 10/11 and local frames are refused (``UNSUPPORTED_FRAME``);
     5. param1..4: NaN accepted (unset), ±Inf refused (``INVALID_PARAMn``), plus a few command rules
-       (loiter time ≥ 0, polygon vertex count an integer ≥ 3, circle radius > 0 …);
+       (loiter time ≥ 0, polygon vertex count an integer ≥ 3, circle radius ≥ 0 …; radius 0 is
+       MAVSDK's placeholder circle, see the module docstring);
     6. positional commands: |lat| ≤ 90°, |lon| ≤ 180° (``INVALID_PARAM5_X``/``PARAM6_Y``) and a finite
        altitude |z| ≤ :data:`MAX_ABS_ALTITUDE_M` (``INVALID_PARAM7``); other commands: z may be NaN
        (MAVSDK sends it for DO_CHANGE_SPEED and IMAGE_START_CAPTURE), not ±Inf.
@@ -402,7 +412,7 @@ def _command_param_problem(item: MissionItem) -> Rejection | None:
     elif command in _POLYGON_COMMANDS:
         if not (math.isfinite(p1) and p1 >= 3 and p1 == int(p1)):
             return Rejection(MissionResult.INVALID_PARAM1, f"polygon vertex count {p1} invalid")
-    elif command in _CIRCLE_COMMANDS and not (math.isfinite(p1) and p1 > 0):
+    elif command in _CIRCLE_COMMANDS and not (math.isfinite(p1) and p1 >= 0):  # 0: a placeholder
         return Rejection(MissionResult.INVALID_PARAM1, f"circle radius {p1} m invalid")
     return None
 

@@ -217,7 +217,13 @@ def test_enums_match_pymavlink() -> None:
         (cmd(0, 17, 0, 0, 0, 0), MissionResult.UNSUPPORTED),  # NAV_LOITER_UNLIM
         (cmd(0, 3000, 3, 0, 0, 0), MissionResult.UNSUPPORTED),  # DO_VTOL_TRANSITION on a quad
         (fence_plan()[0], None),
-        (geo(Command.NAV_FENCE_CIRCLE_INCLUSION, 0.0), MissionResult.INVALID_PARAM1),
+        # radius 0: MAVSDK's placeholder circle (examples/geofence.py), stored as PX4 stores it
+        (geo(Command.NAV_FENCE_CIRCLE_INCLUSION, 0.0), None),
+        (geo(Command.NAV_FENCE_CIRCLE_EXCLUSION, 0.0), None),
+        (geo(Command.NAV_FENCE_CIRCLE_INCLUSION, -0.5), MissionResult.INVALID_PARAM1),
+        (geo(Command.NAV_FENCE_CIRCLE_EXCLUSION, -50.0), MissionResult.INVALID_PARAM1),
+        (geo(Command.NAV_FENCE_CIRCLE_INCLUSION, NAN), MissionResult.INVALID_PARAM1),
+        (geo(Command.NAV_FENCE_CIRCLE_INCLUSION, math.inf), MissionResult.INVALID_PARAM1),
         (geo(Command.NAV_FENCE_POLYGON_VERTEX_INCLUSION, 2.0), MissionResult.INVALID_PARAM1),
         (geo(Command.NAV_FENCE_POLYGON_VERTEX_INCLUSION, 3.5), MissionResult.INVALID_PARAM1),
         (geo(Command.NAV_FENCE_CIRCLE_INCLUSION, 50.0, MISSION), MissionResult.UNSUPPORTED),
@@ -338,6 +344,43 @@ def test_fence_and_rally_round_trip_without_touching_the_mission() -> None:
         assert_wire_equal(got, sent)
     for got, sent in zip(gcs.download(MISSION), mission, strict=True):
         assert_wire_equal(got, sent)
+
+
+def mavsdk_example_geofence() -> list[MissionItem]:
+    """What MAVSDK's ``examples/geofence.py`` uploads (MAVSDK 3.10.2 ``geofence_impl.cpp``
+    ``assemble_items``: frame GLOBAL_INT, current = 1 on item 0): a 4-vertex inclusion polygon
+    ±0.0001° around home, then ``Circle(Point(0, 0), 0, INCLUSION)``, the placeholder circle."""
+    vertex = Command.NAV_FENCE_POLYGON_VERTEX_INCLUSION
+    corners = [(-1000, -1000), (1000, -1000), (1000, 1000), (-1000, 1000)]
+    items = [
+        MissionItem(i, Frame.GLOBAL_INT, vertex, int(i == 0), 0, 4.0, 0, 0, 0, LAT0 + d, LON0 + e, 0.0, FENCE)
+        for i, (d, e) in enumerate(corners)
+    ]
+    circle = Command.NAV_FENCE_CIRCLE_INCLUSION
+    items.append(MissionItem(4, Frame.GLOBAL_INT, circle, 0, 0, 0.0, 0, 0, 0, 0, 0, 0.0, FENCE))
+    return items
+
+
+def test_the_placeholder_circle_of_mavsdks_geofence_example_is_accepted() -> None:
+    """The whole upload used to be refused (INVALID_PARAM1, "circle radius 0.0 m invalid"); PX4
+    accepts it. Stored verbatim, it changes nothing else: the mission stays, the store's plans are
+    the fence alone, and a negative radius is still refused at the item."""
+    bench = make_bench()
+    gcs = Gcs(bench)
+    mission = mavsdk_mission(Frame.GLOBAL_RELATIVE_ALT)
+    assert gcs.upload(mission) == MissionResult.ACCEPTED
+    fence = mavsdk_example_geofence()
+    assert validate_plan(FENCE, fence) is None
+    assert gcs.upload(fence, FENCE) == MissionResult.ACCEPTED
+    assert bench.plan_changes == [MISSION, FENCE]
+    assert len(bench.store.items(FENCE)) == 5
+    for got, sent in zip(gcs.download(FENCE), fence, strict=True):
+        assert_wire_equal(got, sent)
+    for got, sent in zip(gcs.download(MISSION), mission, strict=True):
+        assert_wire_equal(got, sent)
+    negative = [*fence[:4], replace(fence[4], param1=-1.0)]
+    assert gcs.upload(negative, FENCE) == MissionResult.INVALID_PARAM1
+    assert all(a.wire_equal(b) for a, b in zip(bench.store.items(FENCE), fence, strict=True))
 
 
 def test_fence_with_broken_polygon_is_refused_at_the_end() -> None:

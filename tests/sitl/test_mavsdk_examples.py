@@ -1,0 +1,89 @@
+"""What MAVSDK-Python's official examples do, against the real vehicle (plant + autopilot, lockstep).
+
+``tools/run_mavsdk_examples.py`` runs the examples themselves (MAVSDK 3.x, in their own venv); these
+tests pin down the vehicle-side fixes they needed, with the project's MAVSDK 4.x and, where the 3.x
+library behaves differently, with MAVSDK 3.x in a venv the project's own files create.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import astuple
+from pathlib import Path
+
+import pytest
+from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
+from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+from mavsdk.plugins.mission_raw import MissionItem as RawItem
+
+from autopilot.nav.mission import Command, Frame, MissionItem, MissionType
+from tests.sitl.test_mavsdk import Sitl, first, start_vehicle
+
+pytestmark = pytest.mark.sitl
+FENCE = MissionType.FENCE
+
+
+@pytest.fixture
+def vehicle(tmp_path: Path) -> Iterator[Sitl]:
+    sitl = start_vehicle(tmp_path, "x")
+    try:
+        yield sitl
+    finally:
+        sitl.autopilot.terminate()
+        sitl.plant.terminate()
+        for proc in (sitl.autopilot, sitl.plant):
+            try:
+                proc.wait(20.0)
+            finally:
+                proc.kill()
+
+
+def example_geofence_items(lat_deg: float, lon_deg: float) -> list[RawItem]:
+    """The items MAVSDK 3.x sends for ``examples/geofence.py`` (``geofence_impl.cpp``
+    ``assemble_items``, v3.10.2: frame GLOBAL_INT, current = 1 on item 0): a 4-vertex inclusion polygon
+    ±0.0001° around home, then ``Circle(Point(0, 0), 0, INCLUSION)``, the placeholder circle."""
+    vertex, circle = Command.NAV_FENCE_POLYGON_VERTEX_INCLUSION, Command.NAV_FENCE_CIRCLE_INCLUSION
+    lat, lon = round(lat_deg * 1e7), round(lon_deg * 1e7)
+    corners = [(-1000, -1000), (1000, -1000), (1000, 1000), (-1000, 1000)]
+    items = [
+        MissionItem(i, Frame.GLOBAL_INT, vertex, int(i == 0), 0, 4.0, 0, 0, 0, lat + a, lon + b, 0.0, FENCE)
+        for i, (a, b) in enumerate(corners)
+    ]
+    items.append(MissionItem(4, Frame.GLOBAL_INT, circle, 0, 0, 0.0, 0, 0, 0, 0, 0, 0.0, FENCE))
+    return [RawItem(*astuple(item)) for item in items]
+
+
+async def test_geofence_example_placeholder_circle_is_accepted_and_flight_goes_on(vehicle: Sitl) -> None:
+    """``examples/geofence.py`` uploads a polygon plus ``Circle(Point(0, 0), 0, INCLUSION)``, "necessary
+    in the geofence data" as the example says. The vehicle refused the whole upload (INVALID_PARAM1);
+    PX4 accepts it and drops the circle as a fence that does not contain home. Accepted here, it is
+    returned as sent and is no fence: the vehicle still arms, takes off and lands.
+
+    MAVSDK 4.1's Geofence plugin refuses a radius-0 circle itself (INVALID_ARGUMENT, nothing sent), so
+    the items go up as 3.x sends them, through MissionRaw; ``tools/run_mavsdk_examples.py`` runs the
+    example itself with 3.x."""
+    config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+    async with Mavsdk(config) as mavsdk:
+        await mavsdk.add_any_connection(f"udpout://127.0.0.1:{vehicle.api_port}")
+        system = await mavsdk.first_autopilot(timeout_s=20.0)
+        assert system is not None
+        telemetry, action, raw = TelemetryAsync(system), ActionAsync(system), MissionRawAsync(system)
+        await first(telemetry.subscribe_health_all_ok(), bool, 60.0)
+        home = await first(telemetry.subscribe_home(), lambda h: True, 10.0)
+        items = example_geofence_items(home.latitude_deg, home.longitude_deg)
+        await raw.upload_geofence(items)  # raised MissionRawError (INVALID_PARAM1 from the vehicle)
+        back = await raw.download_geofence()
+        assert [astuple_raw(b) for b in back] == [astuple_raw(i) for i in items]
+        # no active fence: a radius-0 inclusion circle at (0, 0) would keep the vehicle on the ground
+        await action.set_takeoff_altitude(5.0)
+        await action.arm()
+        await action.takeoff()
+        await first(telemetry.subscribe_position(), lambda p: abs(p.relative_altitude_m - 5.0) < 0.3, 60.0)
+        await action.land()
+        await first(telemetry.subscribe_armed(), lambda a: not a, 120.0)
+
+
+def astuple_raw(item: RawItem) -> tuple[float, ...]:
+    return tuple(getattr(item, name) for name in MissionItem.__dataclass_fields__)
