@@ -4,6 +4,7 @@ set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$here"
 bash tools/bootstrap.sh test
+bash tools/bootstrap_mavsdk3.sh >/dev/null  # MAVSDK 3.x in its own venv, for the tests of 3.x clients
 py="$here/.venv/bin/python"
 echo "== ruff check"; "$py" -m ruff check .
 echo "== ruff format --check"; "$py" -m ruff format --check .

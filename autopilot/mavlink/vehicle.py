@@ -41,6 +41,16 @@ from autopilot.nav.types import FlightMode, Home
 
 register()  # PROTOCOL_VERSION (id 300), absent from pymavlink 2.4.50's dialects, for encode and decode
 _DEDUPE_S = 1.5
+# Requests answered again when repeated with confirmation 0 (a new request, not a retransmission).
+# MAVSDK (3.10.2 … 4.1, src/mavsdk/core/system_impl.cpp set_connected) asks for AUTOPILOT_VERSION on
+# connecting; its Info plugin, made when info.get_version() is first called (mavsdk_server's
+# LazyPlugin), asks again at once (plugins/info/info_impl.cpp enable → add_call_every, which runs
+# "straightaway") and waits only 0.5 s for the answer (wait_for_identification); the first answer
+# went by before the plugin existed. A repeat within _DEDUPE_S got only an ACK, so get_version()
+# said INFORMATION_NOT_RECEIVED_YET (MAVSDK's next try comes 1 s after the ACK). PX4 answers every
+# REQUEST_MESSAGE (src/modules/mavlink/mavlink_receiver.cpp handle_request_message_command), and
+# sending a message twice is harmless; a retransmission that says so (confirmation > 0) still is not.
+_REPEATABLE_REQUESTS = frozenset({m2.MAV_CMD_REQUEST_MESSAGE, m2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES})
 _PROGRESS_PERIOD_US = 1_000_000
 _HEARTBEAT_PERIOD_US = 1_000_000
 
@@ -170,7 +180,8 @@ class VehicleService:
         for k in [k for k, (t, _) in self._recent.items() if now_s - t > _DEDUPE_S or now_s < t]:
             del self._recent[k]
         cached = self._recent.get(key)
-        if cached is not None and self._last_key.get(origin) == key:
+        repeatable = msg.command in _REPEATABLE_REQUESTS and getattr(msg, "confirmation", 0) == 0
+        if cached is not None and self._last_key.get(origin) == key and not repeatable:
             # a retransmit repeats the sender's latest command: the same answer, no second run
             running = self._long.get(origin)
             if running is not None and running.request.msg.command == msg.command:

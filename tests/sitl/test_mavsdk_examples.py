@@ -7,6 +7,9 @@ library behaves differently, with MAVSDK 3.x in a venv the project's own files c
 
 from __future__ import annotations
 
+import os
+import socket
+import subprocess
 from collections.abc import Iterator
 from dataclasses import astuple
 from pathlib import Path
@@ -14,15 +17,41 @@ from pathlib import Path
 import pytest
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.info import InfoAsync
 from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from mavsdk.plugins.mission_raw import MissionItem as RawItem
 
 from autopilot.nav.mission import Command, Frame, MissionItem, MissionType
+from tests.sitl.procs import REPO
 from tests.sitl.test_mavsdk import Sitl, first, start_vehicle
 
 pytestmark = pytest.mark.sitl
 FENCE = MissionType.FENCE
+# AUTOPILOT_VERSION as the vehicle reports it (autopilot.mavlink.vehicle.FLIGHT_SW_VERSION: PX4 1.15.0)
+VERSION = "1.15.0 RELEASE"
+ROUNDS = 3  # connections per test: each asks for the version again right after connecting
+
+
+@pytest.fixture(scope="session")
+def mavsdk3_python() -> Path:
+    """The MAVSDK 3.x venv's python, made (once, then cached) by the project's own script."""
+    done = subprocess.run(
+        ["bash", str(REPO / "tools" / "bootstrap_mavsdk3.sh")],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr
+    return Path(done.stdout.strip().splitlines()[-1])
+
+
+def free_tcp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
 
 
 @pytest.fixture
@@ -87,3 +116,43 @@ async def test_geofence_example_placeholder_circle_is_accepted_and_flight_goes_o
 
 def astuple_raw(item: RawItem) -> tuple[float, ...]:
     return tuple(getattr(item, name) for name in MissionItem.__dataclass_fields__)
+
+
+async def test_mavsdk_4_reads_the_version_right_after_connecting(vehicle: Sitl) -> None:
+    """``InfoAsync(system).get_version()`` straight after discovery, three fresh connections: each asks
+    for AUTOPILOT_VERSION on connecting and again from the Info plugin, and waits 0.5 s for it."""
+    config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+    for _ in range(ROUNDS):
+        async with Mavsdk(config) as mavsdk:
+            await mavsdk.add_any_connection(f"udpout://127.0.0.1:{vehicle.api_port}")
+            system = await mavsdk.first_autopilot(timeout_s=20.0)
+            assert system is not None
+            version = await InfoAsync(system).get_version()
+            text = f"{version.flight_sw_major}.{version.flight_sw_minor}.{version.flight_sw_patch}"
+            assert f"{text} {version.flight_sw_version_type.name}" == VERSION
+
+
+def test_mavsdk_3_reads_the_version_like_the_firmware_version_example(
+    vehicle: Sitl, mavsdk3_python: Path
+) -> None:
+    """MAVSDK 3.x (its own venv, its own mavsdk_server) reads the version as ``examples/firmware_version.py``
+    does: it got INFORMATION_NOT_RECEIVED_YET in most runs."""
+    script = Path(__file__).with_name("mavsdk3_version.py")
+    for _ in range(ROUNDS):
+        done = subprocess.run(
+            [
+                str(mavsdk3_python),
+                str(script),
+                f"udpout://127.0.0.1:{vehicle.api_port}",
+                str(free_tcp_port()),
+            ],
+            capture_output=True,
+            text=True,
+            check=False,
+            timeout=90,
+            env=dict(os.environ, PYTHONWARNINGS="ignore::FutureWarning"),
+        )
+        lines = done.stdout.strip().splitlines()
+        assert done.returncode == 0, done.stdout + done.stderr[-3000:]
+        assert lines[-1].startswith("mavsdk 3."), lines
+        assert lines[-1].endswith(f" version {VERSION}"), lines
