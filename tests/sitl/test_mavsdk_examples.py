@@ -23,7 +23,6 @@ from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from mavsdk.plugins.mission_raw import MissionItem as RawItem
 
 from autopilot.nav.mission import Command, Frame, MissionItem, MissionType
-from tests.sitl.procs import REPO
 from tests.sitl.test_mavsdk import Sitl, first, start_vehicle
 
 pytestmark = pytest.mark.sitl
@@ -31,20 +30,6 @@ FENCE = MissionType.FENCE
 # AUTOPILOT_VERSION as the vehicle reports it (autopilot.mavlink.vehicle.FLIGHT_SW_VERSION: PX4 1.15.0)
 VERSION = "1.15.0 RELEASE"
 ROUNDS = 3  # connections per test: each asks for the version again right after connecting
-
-
-@pytest.fixture(scope="session")
-def mavsdk3_python() -> Path:
-    """The MAVSDK 3.x venv's python, made (once, then cached) by the project's own script."""
-    done = subprocess.run(
-        ["bash", str(REPO / "tools" / "bootstrap_mavsdk3.sh")],
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=600,
-    )
-    assert done.returncode == 0, done.stderr
-    return Path(done.stdout.strip().splitlines()[-1])
 
 
 def free_tcp_port() -> int:
