@@ -14,7 +14,8 @@ package.
 
 Results:
 
-* ``PASS`` — exit status 0 and no traceback; for the examples that stream until stopped (telemetry …),
+* ``PASS`` — exit status 0 and no traceback; for the examples that run until stopped (telemetry …, and
+  ``goto.py``, which waits for Ctrl-C once its goto is under way),
   still running without a traceback after ``--stream-s`` seconds, with the output they exist to print.
 * ``N/A`` — the example needs hardware or a feature this vehicle does not have (a camera, a gimbal,
   MAVLink FTP, an RTK base, a winch …); the reason is given with the line the example printed.
@@ -91,10 +92,12 @@ EXPECTATIONS: dict[str, Expectation] = {
     "rtcm.py": Expectation("an RTK GPS to take GPS_RTCM_DATA corrections"),
     "rtk_base_ublox.py": Expectation("a u-blox RTK base station on a serial port"),
     "shell.py": Expectation("a MAVLink shell (SERIAL_CONTROL), and keyboard input"),
-    "transponder.py": Expectation("an ADS-B transponder (ADSB_VEHICLE)", stream=(r"\S",)),
+    "transponder.py": Expectation("an ADS-B transponder (ADSB_VEHICLE)", stream=(r"icao_address",)),
     "tune.py": Expectation("a buzzer (PLAY_TUNE_V2)"),
     "winch.py": Expectation("a winch (MAV_CMD_DO_WINCH)"),
     "do_orbit.py": Expectation("PX4's orbit mode (MAV_CMD_DO_ORBIT)"),
+    # flies its goto, then prints this every second until Ctrl-C
+    "goto.py": Expectation(stream=(r"^Staying connected, press Ctrl-C to exit",)),
     "highres_imu.py": Expectation("a HIGHRES_IMU stream", stream=(r"HIGHRES_IMU \(105\)", r"X Acceleration")),
     "mavlink_direct_receive.py": Expectation(stream=(r"ATTITUDE",)),
     "telemetry.py": Expectation(stream=(r"^Battery: ", r"^GPS info: ", r"^In air: ", r"latitude_deg")),
@@ -103,6 +106,8 @@ EXPECTATIONS: dict[str, Expectation] = {
     # a STATUSTEXT only comes with an event (arming, a mode change …): none may come while it listens
     "telemetry_status_text.py": Expectation(stream=()),
     "upload_params.py": Expectation(args=("udpin://0.0.0.0:14540", "{params}")),
+    # flies its CSV trajectory in real time: 147 s here
+    "offboard_from_csv.py": Expectation(timeout_s=300.0),
 }
 # what upload_params.py uploads (QGroundControl's .params format: sysid, compid, name, value, type)
 _PARAMS_FILE = (
@@ -267,7 +272,7 @@ def run_example(
             stdout=out,
             stderr=subprocess.STDOUT,
             text=True,
-            env=dict(os.environ, PYTHONUNBUFFERED="1"),
+            env=_example_env(),
             start_new_session=True,  # its own process group: mavsdk_server goes with it
         )
         timed_out = False
@@ -284,6 +289,14 @@ def run_example(
         finally:
             _stop_group(proc)  # a stopped example, an exited one's mavsdk_server, or we were stopped
     return code, output, seconds, timed_out
+
+
+def _example_env() -> dict[str, str]:
+    """The environment of an example: unbuffered output, and without mavsdk 3.17.4's import-time
+    FutureWarning (the package's rename notice, many lines long), unless PYTHONWARNINGS says otherwise."""
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    env.setdefault("PYTHONWARNINGS", "ignore::FutureWarning")
+    return env
 
 
 def _stop_group(proc: subprocess.Popen[str]) -> None:
@@ -337,8 +350,11 @@ def classify(
         return Outcome(name, "FAIL", seconds, f"no {absent[0]!r} in its output: {telling_line(output)}", code)
     if code == 0 and not traceback:
         return Outcome(name, "PASS", seconds, "", code)
-    result = "TIMEOUT" if timed_out else "FAIL"
+    # a traceback and then no exit (the exception ended a task, the program waits on): it failed
+    result = "TIMEOUT" if timed_out and not traceback else "FAIL"
     detail = telling_line(output)
+    if timed_out and traceback:
+        detail += " (then it hung until the timeout)"
     if expectation.needs:
         return Outcome(name, "N/A", seconds, f"needs {expectation.needs} ({result.lower()}: {detail})", code)
     return Outcome(name, result, seconds, detail, code)

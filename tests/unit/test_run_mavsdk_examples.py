@@ -54,6 +54,10 @@ def test_a_failure_is_reported_with_its_telling_line(tool: ModuleType) -> None:
     assert outcome.exit_status == 1
     timeout = tool.classify("mission.py", tool.Expectation(), None, "-- Starting mission\n", 150.0, True)
     assert (timeout.result, timeout.detail) == ("TIMEOUT", "-- Starting mission")
+    # the exception ended its task and the program waited on: a failure, not a slow example
+    hung = tool.classify("geofence.py", tool.Expectation(), None, TRACEBACK, 150.0, True)
+    assert hung.result == "FAIL"
+    assert hung.detail.endswith("params: () (then it hung until the timeout)")
 
 
 def test_what_the_vehicle_lacks_is_na_with_the_reason_and_evidence(tool: ModuleType) -> None:
