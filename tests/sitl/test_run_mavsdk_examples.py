@@ -80,7 +80,7 @@ def test_the_tool_runs_classifies_and_counts(tmp_path: Path, mavsdk3_python: Pat
         env={"PYTHONWARNINGS": "ignore::FutureWarning"},
     )
     try:
-        assert tool.wait(240.0) == 1, tool.text()  # 1: not every example passed
+        assert tool.exit_code(240.0) == 1, tool.text()  # 1: not every example passed
     finally:
         tool.kill()
     text = tool.text()
