@@ -18,12 +18,12 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import pymap3d
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.mission import MissionAsync, MissionItem, MissionPlan
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
+from autopilot.geodesy import LocalFrame
 from autopilot.home import join_home_values, resolve_home
 from sitl import placement
 from sitl.runner import HOME_HELP, ProcessPair, start_pair
@@ -88,15 +88,13 @@ async def fly_survey(api_port: int, out: Track) -> None:
         await action.takeoff()
         print(f"armed, taking off to {ALTITUDE_M:.0f} m", flush=True)
         last: tuple[float, float] | None = None
-        h0 = (home.latitude_deg, home.longitude_deg, home.absolute_altitude_m)
+        frame = LocalFrame(home.latitude_deg, home.longitude_deg, home.absolute_altitude_m)
 
         async def wait_until(pred: object, timeout_s: float) -> tuple[float, float, float]:
             nonlocal last
             async with asyncio.timeout(timeout_s):
                 async for p in telemetry.subscribe_position():
-                    e, n, u = pymap3d.geodetic2enu(
-                        p.latitude_deg, p.longitude_deg, p.absolute_altitude_m, *h0
-                    )
+                    e, n, u = frame.geodetic_to_enu(p.latitude_deg, p.longitude_deg, p.absolute_altitude_m)
                     here = (float(e), float(n))
                     if last is not None:
                         out.distance_m += math.dist(here, last)
@@ -109,7 +107,7 @@ async def fly_survey(api_port: int, out: Track) -> None:
         # the survey as a mission: upload, start, follow the progress
         items = []
         for e_t, n_t in SURVEY_ENU_M:
-            lat, lon, _ = pymap3d.enu2geodetic(e_t, n_t, 0.0, *h0)
+            lat, lon, _ = frame.enu_to_geodetic(e_t, n_t, 0.0)
             items.append(
                 MissionItem(
                     latitude_deg=float(lat),

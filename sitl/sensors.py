@@ -18,7 +18,7 @@ Models (frames and units as in :mod:`autopilot.rotation`; world ENU, body FLU):
   rotated into the body with the transpose of the attitude, plus white noise.
 * **Barometer**: ISA pressure and temperature at ``home.alt_amsl_m + z`` plus white noise.
 * **GNSS**: the ENU position relative to ``home`` plus white noise, converted to WGS-84 with
-  :class:`autopilot.geodesy.LocalFrame` (pymap3d, inverted by Newton iteration);
+  :class:`autopilot.geodesy.LocalFrame`;
   ENU velocity plus white noise; 3D fix. A fix is produced at
   ``gps_rate_hz`` of simulated time. Heights are taken as AMSL throughout: the geoid undulation is a
   constant over a flight area and is ignored. GNSS errors are white per fix (a real receiver's are

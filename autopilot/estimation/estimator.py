@@ -25,8 +25,8 @@ way out of each gate are in :mod:`~autopilot.estimation.fusion`, which this clas
   ``accel_fusion_interval_us`` a gravity-direction update of the MEKF.
 * Magnetometer and barometer: checked here (finite, after alignment, with an origin for the baro),
   then a heading update and an averaged barometric altitude update.
-* GPS: geodetic → local ENU about the origin (:class:`~autopilot.estimation._enu.LocalEnu`, the
-  steps of ``pymap3d.geodetic2enu`` in scalar arithmetic); the first fix aligns the position filter,
+* GPS: geodetic → local ENU about the origin (:class:`~autopilot.geodesy.LocalFrame`); the first fix
+  aligns the position filter,
   later ones wait for the next filter update for their position, velocity and tilt-aiding updates.
 
 A controller that wants the output before the filter work can split :meth:`Estimator.on_imu` into
@@ -48,12 +48,12 @@ from dataclasses import fields
 
 from autopilot.airframe import STANDARD_GRAVITY_M_S2
 from autopilot.environment import earth_field_enu_gauss, isa_altitude_m
-from autopilot.estimation._enu import LocalEnu
 from autopilot.estimation.attitude import AttitudeMekf, align_triad
 from autopilot.estimation.config import EstimatorConfig
 from autopilot.estimation.fusion import SensorFusion
 from autopilot.estimation.position import PositionKf
 from autopilot.estimation.status import EstimatorStatus, StatusBook
+from autopilot.geodesy import LocalFrame
 from autopilot.messages import BaroSample, GpsSample, ImuSample, MagSample, VehicleState
 from autopilot.rotation import Vec3
 
@@ -107,7 +107,7 @@ class Estimator(SensorFusion):
         self._att = AttitudeMekf(self._cfg)
         self._pos = PositionKf(self._cfg)
         self._origin: tuple[float, float, float] | None = None
-        self._enu: LocalEnu | None = None
+        self._enu: LocalFrame | None = None
         self._origin_explicit = False
         self._mag_ref_enu_gauss: Vec3 = _ZERO3
         self._mag_ref_heading_rad = 0.0
@@ -171,7 +171,7 @@ class Estimator(SensorFusion):
             self._pos.reset()
         self._gps_pending = None  # its ENU position is in the previous frame
         self._origin = (lat_deg, lon_deg, alt_amsl_m)
-        self._enu = LocalEnu(lat_deg, lon_deg, alt_amsl_m)
+        self._enu = LocalFrame(lat_deg, lon_deg, alt_amsl_m)
         old_heading = self._mag_ref_heading_rad
         self._set_mag_reference(lat_deg, lon_deg, alt_amsl_m)
         if self._att.initialised:
@@ -391,7 +391,7 @@ class Estimator(SensorFusion):
         origin, enu = self._origin, self._enu
         assert origin is not None
         assert enu is not None
-        gps_pos_enu = enu.enu(sample.lat_deg, sample.lon_deg, sample.alt_amsl_m)
+        gps_pos_enu = enu.geodetic_to_enu(sample.lat_deg, sample.lon_deg, sample.alt_amsl_m)
         gps_vel_enu = sample.vel_enu_m_s
         std_h = max(sample.eph_m, cfg.gps_eph_floor_m)
         std_v = max(sample.epv_m, cfg.gps_epv_floor_m)

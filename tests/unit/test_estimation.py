@@ -19,7 +19,6 @@ import pytest
 from autopilot.airframe import Frame, load_builtin_vehicle
 from autopilot.environment import earth_field_enu_gauss, isa_pressure_hpa
 from autopilot.estimation import Estimator, EstimatorConfig, EstimatorStatus
-from autopilot.estimation._enu import LocalEnu
 from autopilot.estimation._history import DeltaVelocityHistory
 from autopilot.estimation.attitude import AttitudeMekf, align_triad
 from autopilot.estimation.position import PositionKf
@@ -667,19 +666,6 @@ def test_delta_velocity_history_interpolates() -> None:
     assert mid[5] == pytest.approx(99.5 * 0.04)
     assert h.at(500_000) == h.latest
     assert h.at(100_000) is None  # older than the span kept
-
-
-def test_local_enu_matches_pymap3d() -> None:
-    """The estimator's scalar geodetic → ENU is pymap3d's ``geodetic2enu`` to far below a millimetre,
-    across latitudes and up to ~40 km from the origin."""
-    rng = np.random.default_rng(12)
-    for _ in range(300):
-        lat0, lon0, h0 = rng.uniform(-80.0, 80.0), rng.uniform(-180.0, 180.0), rng.uniform(-100.0, 3000.0)
-        frame = LocalEnu(lat0, lon0, h0)
-        lat, lon = lat0 + rng.uniform(-0.4, 0.4), lon0 + rng.uniform(-0.4, 0.4)
-        h = h0 + rng.uniform(-500.0, 500.0)
-        expected = pymap3d.geodetic2enu(lat, lon, h, lat0, lon0, h0)
-        assert frame.enu(lat, lon, h) == pytest.approx([float(c) for c in expected], abs=1e-6)
 
 
 def test_constructor_origin_is_the_set_origin_and_none_is_the_default(hover20: list[Truth]) -> None:

@@ -1,7 +1,8 @@
-"""LocalFrame: its fast inverse agrees with pymap3d's own enu2geodetic."""
+"""LocalFrame: its scalar conversions agree with pymap3d (the reference) both ways."""
 
 from __future__ import annotations
 
+import numpy as np
 import pymap3d
 import pytest
 from hypothesis import given, settings
@@ -51,3 +52,31 @@ def test_a_home_at_or_beside_a_pole_works(origin: tuple[float, float, float], en
     assert lat == pytest.approx(float(ref_lat), abs=1e-9)
     assert alt == pytest.approx(float(ref_alt), abs=1e-4)
     assert frame.geodetic_to_enu(lat, lon, alt) == pytest.approx(enu, abs=1e-4)
+
+
+def test_geodetic_to_enu_matches_pymap3d() -> None:
+    """The scalar geodetic → ENU (the estimator's GPS fusion, the ground-truth mode, every MAVLink
+    global position) is pymap3d's ``geodetic2enu`` to far below a millimetre, across latitudes and up
+    to ~40 km from the origin; the array form is pymap3d itself."""
+    rng = np.random.default_rng(12)
+    for _ in range(300):
+        lat0, lon0, h0 = rng.uniform(-80.0, 80.0), rng.uniform(-180.0, 180.0), rng.uniform(-100.0, 3000.0)
+        frame = LocalFrame(lat0, lon0, h0)
+        lat, lon = lat0 + rng.uniform(-0.4, 0.4), lon0 + rng.uniform(-0.4, 0.4)
+        h = h0 + rng.uniform(-500.0, 500.0)
+        expected = [float(c) for c in pymap3d.geodetic2enu(lat, lon, h, lat0, lon0, h0)]
+        assert frame.geodetic_to_enu(lat, lon, h) == pytest.approx(expected, abs=1e-6)
+        assert frame.geodetic_to_enu_array([lat], [lon], [h])[0] == pytest.approx(expected, abs=1e-9)
+
+
+def test_origin_ecef_is_pymap3d_s() -> None:
+    """The origin's ECEF position is pymap3d's ``geodetic2ecef`` (to the bit at PX4's default home,
+    where the flights of tools/check_flights.py are pinned; to the micrometre elsewhere)."""
+    assert LocalFrame(47.397742, 8.545594, 488.0)._ecef0 == tuple(
+        float(c) for c in pymap3d.geodetic2ecef(47.397742, 8.545594, 488.0)
+    )
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        lat, lon, h = rng.uniform(-90.0, 90.0), rng.uniform(-180.0, 180.0), rng.uniform(-100.0, 3000.0)
+        reference = [float(c) for c in pymap3d.geodetic2ecef(lat, lon, h)]
+        assert LocalFrame(lat, lon, h)._ecef0 == pytest.approx(reference, abs=1e-6)
