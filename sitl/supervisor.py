@@ -10,7 +10,10 @@ process (``sitl run``/``sitl demo``, ``tools/bench_*.py``, ``tools/check_flights
 * the process is reaped by ``os.wait4`` in a thread, which also yields its whole-life CPU time;
   ``Popen.wait``/``poll`` are never called (they would race the reaper for the exit status), and
   signals go through a pidfd where there is one, so a reaped pid can never be hit by mistake;
-* :meth:`Child.stop` closes stdin, then sends SIGTERM, then SIGKILL, each after a bounded wait.
+* :meth:`Child.stop` closes stdin, then sends SIGTERM, then SIGKILL, each after a bounded wait;
+* a child started with ``new_session=True`` leads a process group of its own: :meth:`Child.signal_group`
+  signals the whole group, and ``stop``/``terminate``/``kill`` then act on the group (what the child
+  spawned and left in it, a server say, goes with it) and wait until no process of it is left.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from signal import Signals
 from typing import IO, Any, TextIO
 
 STOP_TIMEOUT_S = 10.0  # each step of stopping a child (SIGTERM → exit, SIGKILL → exit)
@@ -68,6 +72,11 @@ class Child:
         stdin_pipe: give the child a stdin pipe (:meth:`send_line`); otherwise /dev/null.
         marks: lines to stamp (:class:`Mark`).
         echo: a stream every line is copied to as ``[name] line`` (None: not echoed).
+        new_session: start the child in a session, hence a process group, of its own (its id is the
+            child's pid): ``stop``, ``terminate`` and ``kill`` then signal the whole group.
+        merge_stderr: the child's stderr goes into its stdout pipe (one stream, in the order written;
+            every line is labelled ``"out"``).
+        log: a stream every line is written to as it arrives, as is (a log file, closed by the caller).
     """
 
     def __init__(
@@ -80,11 +89,17 @@ class Child:
         stdin_pipe: bool = False,
         marks: Sequence[Mark] = (),
         echo: TextIO | None = None,
+        new_session: bool = False,
+        merge_stderr: bool = False,
+        log: TextIO | None = None,
     ) -> None:
         self.name = name
         self.cmd = list(cmd)
         self.marks = list(marks)
+        self.new_session = new_session
         self._echo = echo
+        self._log = log
+        self._log_lock = threading.Lock()
         self.lines: list[tuple[float, str, str]] = []  # (arrival time, "out" or "err", text)
         self._cond = threading.Condition()
         self._stdin_lock = threading.Lock()
@@ -99,20 +114,22 @@ class Child:
             env=dict(os.environ if env is None else env, PYTHONUNBUFFERED="1"),
             stdin=subprocess.PIPE if stdin_pipe else subprocess.DEVNULL,
             stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
+            stderr=subprocess.STDOUT if merge_stderr else subprocess.PIPE,
             text=True,
             encoding="utf-8",
             errors="replace",
+            start_new_session=new_session,
         )
         self.pid = self.popen.pid
         self._pidfd: int | None = None
         with contextlib.suppress(AttributeError, OSError):
             self._pidfd = os.pidfd_open(self.pid)
         assert self.popen.stdout is not None
-        assert self.popen.stderr is not None
+        assert merge_stderr or self.popen.stderr is not None
         self._readers = [
-            threading.Thread(target=self._read, args=(self.popen.stdout, "out"), daemon=True),
-            threading.Thread(target=self._read, args=(self.popen.stderr, "err"), daemon=True),
+            threading.Thread(target=self._read, args=(stream, label), daemon=True)
+            for stream, label in ((self.popen.stdout, "out"), (self.popen.stderr, "err"))
+            if stream is not None
         ]
         for t in (*self._readers, threading.Thread(target=self._reap, daemon=True)):
             t.start()
@@ -132,6 +149,10 @@ class Child:
             with self._cond:
                 self.lines.append((now, label, line))
                 self._cond.notify_all()
+            if self._log is not None:
+                with self._log_lock, contextlib.suppress(OSError, ValueError):
+                    self._log.write(line + "\n")
+                    self._log.flush()
             if self._echo is not None:
                 with contextlib.suppress(OSError, ValueError):
                     self._echo.write(f"[{self.name}] {line}\n")
@@ -160,6 +181,34 @@ class Child:
     def wait(self, timeout_s: float) -> bool:
         """True once the process has exited (and was reaped) within ``timeout_s``."""
         return self._exited.wait(timeout_s)
+
+    @property
+    def group_running(self) -> bool:
+        """With ``new_session``: True while a process of the child's group is left that is not a zombie
+        (the child itself until it is reaped). Otherwise the same as :attr:`running`."""
+        if self.running:
+            return True
+        return self.new_session and _group_has_live_member(self.pid)
+
+    def wait_group(self, timeout_s: float) -> bool:
+        """True once the process has exited and (``new_session``) its group is empty, in ``timeout_s``."""
+        deadline = time.monotonic() + timeout_s
+        if not self.wait(timeout_s):
+            return False
+        while self.group_running:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return False
+            time.sleep(min(remaining, 0.05))
+        return True
+
+    def wait_eof(self, timeout_s: float) -> bool:
+        """True once every output pipe has reached its end within ``timeout_s``: every line is read
+        (the child, and whatever inherited its pipes, has closed them)."""
+        deadline = time.monotonic() + timeout_s
+        for t in self._readers:
+            t.join(max(0.0, deadline - time.monotonic()))
+        return not any(t.is_alive() for t in self._readers)
 
     def exit_code(self, timeout_s: float) -> int:
         """The exit status, waiting at most ``timeout_s``.
@@ -270,23 +319,41 @@ class Child:
             else:
                 os.kill(self.pid, sig)
 
+    def signal_group(self, sig: Signals) -> None:
+        """Send ``sig`` to every process of the child's group (``new_session``), unless none is left
+        (its id, the child's pid, stays taken while the group has a member).
+
+        Raises:
+            ValueError: the child was not started with ``new_session`` (its group is this process's).
+        """
+        if not self.new_session:
+            raise ValueError(f"{self.name}: not started with new_session=True; it has no group of its own")
+        if not self.group_running:
+            return
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(self.pid, sig)
+
+    def _send(self, sig: Signals) -> None:
+        (self.signal_group if self.new_session else self.signal)(sig)
+
     def terminate(self) -> None:
-        """SIGTERM (the programs write their logs and exit)."""
-        self.signal(signal.SIGTERM)
+        """SIGTERM (the programs write their logs and exit); to the whole group with ``new_session``."""
+        self._send(signal.SIGTERM)
 
     def kill(self) -> None:
-        """SIGKILL and reap."""
-        self.signal(signal.SIGKILL)
-        self.wait(STOP_TIMEOUT_S)
+        """SIGKILL and reap; to the whole group with ``new_session``, and wait until it is empty."""
+        self._send(signal.SIGKILL)
+        self.wait_group(STOP_TIMEOUT_S)
 
-    def stop(self, timeout_s: float = STOP_TIMEOUT_S) -> None:
-        """Close stdin, SIGTERM, then SIGKILL, each after a bounded wait; returns with the process
-        reaped, its output read and its pipes closed."""
+    def stop(self, timeout_s: float = STOP_TIMEOUT_S, *, sig: Signals = Signals.SIGTERM) -> None:
+        """Close stdin, send ``sig`` (SIGTERM; SIGINT is Ctrl-C), then SIGKILL, each after a bounded
+        wait; returns with the process reaped, its output read and its pipes closed. With
+        ``new_session`` the signals go to the whole group, and each wait is for the group to be empty."""
         had_stdin = self.popen.stdin is not None
         self.close_stdin()
-        if not self.wait(1.0 if had_stdin else 0.0):
-            self.terminate()
-            if not self.wait(timeout_s):
+        if not self.wait_group(1.0 if had_stdin else 0.0):
+            self._send(sig)
+            if not self.wait_group(timeout_s):
                 self.kill()
         for t in self._readers:
             t.join(1.0)
@@ -300,6 +367,12 @@ class Child:
 
     # --- output --------------------------------------------------------------------------------
 
+    def output(self, stream: str | None = None) -> str:
+        """What the child printed so far, as printed: each line with its newline (``stream``: ``"out"``,
+        ``"err"`` or None for both, in the order they arrived)."""
+        with self._cond:
+            return "".join(text + "\n" for _, label, text in self.lines if stream in (None, label))
+
     def text(self) -> str:
         """Everything the child printed so far, one ``[out]``/``[err]`` line each."""
         with self._cond:
@@ -310,6 +383,32 @@ class Child:
         with self._cond:
             last = self.lines[-n:]
         return "\n".join(f"    [{self.name}] {text}" for _, _, text in last)
+
+
+def _group_has_live_member(pgid: int) -> bool:
+    """True while process group ``pgid`` has a member that is not a zombie. A zombie has ended already:
+    it only waits for its parent to reap it (an orphan's is init, which may take its time)."""
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        pass  # a member exists that we may not signal
+    try:
+        pids = [entry for entry in os.listdir("/proc") if entry.isdigit()]
+    except OSError:
+        return True  # no /proc: every member counts
+    for pid in pids:
+        try:
+            with open(f"/proc/{pid}/stat", "rb") as f:
+                stat = f.read()
+        except OSError:
+            continue  # gone meanwhile
+        # after the command name in parentheses (which may hold anything): state, ppid, pgrp, …
+        fields = stat.rsplit(b")", 1)[-1].split()
+        if len(fields) > 2 and int(fields[2]) == pgid and fields[0] not in (b"Z", b"X"):
+            return True
+    return False
 
 
 @contextlib.contextmanager

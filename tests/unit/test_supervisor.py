@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -82,3 +84,95 @@ def test_exit_code_times_out_on_a_running_child() -> None:
             sleeper.exit_code(0.2)
     finally:
         sleeper.stop()
+
+
+# a child that starts a grandchild in its own process group and says its pid; the grandchild reports a
+# SIGINT (Ctrl-C) and goes on sleeping, so only SIGKILL ends it
+_GRANDCHILD = (
+    "import signal, sys, time\n"
+    "signal.signal(signal.SIGINT, lambda *_: print('grandchild: SIGINT', flush=True))\n"
+    "print('grandchild up', flush=True)\n"
+    "for _ in range(3000):\n"
+    "    time.sleep(0.1)\n"
+)
+_PARENT = (
+    "import subprocess, sys, time\n"
+    "kid = subprocess.Popen([sys.executable, '-c', sys.argv[1]])\n"
+    "print('grandchild', kid.pid, flush=True)\n"
+    "if sys.argv[2] == 'stay':\n"
+    "    time.sleep(300)\n"
+)
+
+
+def _alive(pid: int) -> bool:
+    """The process exists and is not a zombie (an orphan's zombie waits for init, which may be slow)."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            return f.read().rsplit(b")", 1)[1].split()[0] not in (b"Z", b"X")
+    except OSError:
+        return False
+
+
+def _grandchild(kid: Child) -> int:
+    pid = int(kid.wait_line(r"^grandchild \d+$", 30.0)[1].split()[1])
+    kid.wait_line("^grandchild up$", 30.0)
+    return pid
+
+
+def test_stop_of_a_new_session_ends_the_grandchild_too() -> None:
+    kid = Child("parent", [sys.executable, "-c", _PARENT, _GRANDCHILD, "stay"], new_session=True)
+    try:
+        grandchild = _grandchild(kid)
+        assert os.getpgid(grandchild) == kid.pid  # the child leads a group, the grandchild is in it
+        assert os.getpgid(kid.pid) != os.getpgid(0)  # not ours
+        kid.stop(timeout_s=0.5, sig=signal.SIGINT)  # the grandchild shrugs SIGINT off: SIGKILL
+    finally:
+        kid.kill()
+    assert kid.returncode == -signal.SIGINT  # the child went at the first signal
+    assert not kid.group_running
+    assert not _alive(grandchild)
+    assert "grandchild: SIGINT" in kid.output()  # it had the SIGINT, sent to the group
+    kid.kill()  # an empty group: a no-op
+
+
+def test_a_new_session_child_that_exits_leaves_its_group_to_stop() -> None:
+    # the child exits by itself; what it started runs on in its group, holding the output pipe
+    kid = Child("parent", [sys.executable, "-c", _PARENT, _GRANDCHILD, "go"], new_session=True)
+    try:
+        grandchild = _grandchild(kid)
+        assert kid.exit_code(30.0) == 0
+        assert kid.group_running
+        assert not kid.wait_group(0.2)
+        assert not kid.wait_eof(0.2)  # the grandchild still has the pipe
+        kid.signal_group(signal.SIGINT)
+        kid.wait_line("^grandchild: SIGINT$", 30.0)
+        kid.signal_group(signal.SIGKILL)
+        assert kid.wait_group(30.0)
+        assert kid.wait_eof(30.0)
+        assert not _alive(grandchild)
+    finally:
+        kid.stop()
+
+
+def test_signal_group_needs_a_group_of_its_own() -> None:
+    with children() as kids:
+        kid = Child("plain", [sys.executable, "-c", "import time; time.sleep(300)"])
+        kids.append(kid)
+        with pytest.raises(ValueError, match="new_session"):
+            kid.signal_group(signal.SIGTERM)  # it would be this process's own group
+        assert kid.group_running  # not a group: the same as running
+
+
+def test_merged_stderr_in_order_and_a_log_as_printed(tmp_path: Path) -> None:
+    script = "import sys\nfor i in range(3):\n    print('out', i, flush=True)\n"
+    script += "    print('err', i, file=sys.stderr, flush=True)\n"
+    log_path = tmp_path / "child.log"
+    with log_path.open("w", encoding="utf-8") as log, children() as kids:
+        kid = Child("merged", [sys.executable, "-c", script], merge_stderr=True, log=log)
+        kids.append(kid)
+        assert kid.exit_code(30.0) == 0
+        assert kid.wait_eof(30.0)
+    expected = "out 0\nerr 0\nout 1\nerr 1\nout 2\nerr 2\n"
+    assert kid.output() == kid.output("out") == expected
+    assert kid.output("err") == ""
+    assert log_path.read_text(encoding="utf-8") == expected
