@@ -30,21 +30,22 @@ not mix in. Logs of every run (the vehicle's and the example's output) go to ``-
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
 import re
 import shutil
 import signal
-import subprocess
 import sys
-import threading
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import IO
+from typing import IO, NoReturn
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))  # this checkout's packages (sitl.supervisor)
+
+from sitl.supervisor import Child, ChildError, python_command  # noqa: E402 - after the path set-up
+
 _ISOLATED_ENV = "RUN_MAVSDK_EXAMPLES_ISOLATED"
 _READY = re.compile(r"^autopilot: GCS link 127\.0\.0\.1:\d+, API link 127\.0\.0\.1:\d+")
 _TRACEBACK = "Traceback (most recent call last)"
@@ -53,6 +54,12 @@ _TELLING = re.compile(
 )
 _MISSING_MODULE = re.compile(r"No module named '([\w.]+)'")
 _LOCKSTEP_PARAMS = "COM_DISARM_PRFLT = 60.0\nCOM_OF_LOSS_T = 10.0\n"
+VEHICLE_START_TIMEOUT_S = 120.0  # sitl run up: interpreter start, imports, numba's kernel cache
+VEHICLE_STOP_TIMEOUT_S = 30.0  # SIGTERM → exit (it stops its plant and autopilot, writes their logs)
+EXAMPLE_STOP_TIMEOUT_S = 5.0  # each of SIGINT → group empty, SIGKILL → group empty
+EXAMPLE_EOF_TIMEOUT_S = 5.0  # an example that exited: the rest of its output through the pipe
+PROBE_TIMEOUT_S = 60.0  # `python -c "import mavsdk"`
+BOOTSTRAP_TIMEOUT_S = 600.0  # tools/bootstrap_mavsdk3.sh: a venv and a pip install
 
 
 @dataclass(frozen=True)
@@ -129,12 +136,10 @@ class Outcome:
 
 @dataclass
 class Vehicle:
-    """A running ``sitl run``."""
+    """A running ``sitl run`` and its log file (its stdout and stderr, line by line as they come)."""
 
-    proc: subprocess.Popen[str]
+    child: Child
     log: IO[str]
-    lines: list[str] = field(default_factory=list)
-    reader: threading.Thread | None = None
 
 
 class ToolError(Exception):
@@ -152,26 +157,30 @@ def examples_in(folder: Path) -> list[Path]:
     return scripts
 
 
+def _run_to_end(name: str, cmd: list[str], timeout_s: float) -> tuple[int, str, str]:
+    """Run ``cmd`` to its end: (exit status, stdout, stderr)."""
+    kid = Child(name, cmd)
+    try:
+        code = kid.exit_code(timeout_s)
+        kid.wait_eof(timeout_s)
+        return code, kid.output("out"), kid.output("err")
+    except ChildError as exc:
+        raise ToolError(f"{name}: no end within {timeout_s:g} s") from exc
+    finally:
+        kid.stop()
+
+
 def check_python(python: Path) -> str:
     """The ``mavsdk`` version that ``python`` imports; it must be 3.x (the examples' API)."""
     if not os.access(python, os.X_OK):
         raise ToolError(f"--python {python}: not an executable")
-    probe = subprocess.run(
-        [
-            str(python),
-            "-W",
-            "ignore",
-            "-c",
-            "import importlib.metadata as m, mavsdk; print(m.version('mavsdk'))",
-        ],
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=60,
+    probe = "import importlib.metadata as m, mavsdk; print(m.version('mavsdk'))"
+    code, out, err = _run_to_end(
+        f"--python {python}", [str(python), "-W", "ignore", "-c", probe], PROBE_TIMEOUT_S
     )
-    if probe.returncode != 0:
-        raise ToolError(f"--python {python}: cannot import mavsdk ({_last_line(probe.stderr)})")
-    version = probe.stdout.strip()
+    if code != 0:
+        raise ToolError(f"--python {python}: cannot import mavsdk ({_last_line(err)})")
+    version = out.strip()
     if not version.startswith("3."):
         raise ToolError(
             f"--python {python}: mavsdk {version}; the examples use the 3.x API (`from mavsdk import System`)"
@@ -180,12 +189,11 @@ def check_python(python: Path) -> str:
 
 
 def default_python() -> Path:
-    done = subprocess.run(
-        ["bash", str(REPO / "tools" / "bootstrap_mavsdk3.sh")], capture_output=True, text=True, check=False
-    )
-    if done.returncode != 0:
-        raise ToolError(f"tools/bootstrap_mavsdk3.sh failed: {_last_line(done.stderr)}")
-    return Path(done.stdout.strip().splitlines()[-1])
+    script = REPO / "tools" / "bootstrap_mavsdk3.sh"
+    code, out, err = _run_to_end("tools/bootstrap_mavsdk3.sh", ["bash", str(script)], BOOTSTRAP_TIMEOUT_S)
+    if code != 0:
+        raise ToolError(f"tools/bootstrap_mavsdk3.sh failed: {_last_line(err)}")
+    return Path(out.strip().splitlines()[-1])
 
 
 def _last_line(text: str) -> str:
@@ -196,63 +204,37 @@ def _last_line(text: str) -> str:
 def start_vehicle(log_dir: Path, speed_factor: float, seed: int) -> Vehicle:
     """A fresh ``sitl run``; returns once the autopilot's links are up."""
     log_dir.mkdir(parents=True, exist_ok=True)
-    cmd = [
-        sys.executable,
-        "-m",
-        "sitl.cli",
-        "run",
-        "--speed-factor",
-        f"{speed_factor:g}",
-        "--seed",
-        str(seed),
-    ]
+    cmd = python_command("sitl.cli", "run", "--speed-factor", f"{speed_factor:g}", "--seed", str(seed))
     cmd += ["--log-dir", str(log_dir)]
     if speed_factor == 0.0:
         params = log_dir / "wall-client-params.toml"
         params.write_text(_LOCKSTEP_PARAMS, encoding="utf-8")
         cmd.append(f"--autopilot-arg=--params={params}")
     log = (log_dir / "vehicle.log").open("w", encoding="utf-8")
-    proc = subprocess.Popen(
-        cmd,
-        cwd=REPO,
-        stdin=subprocess.DEVNULL,
-        stdout=subprocess.PIPE,
-        stderr=log,
-        text=True,
-        env=dict(os.environ, PYTHONUNBUFFERED="1"),
-    )
-    vehicle = Vehicle(proc, log)
-    ready = threading.Event()
-
-    def read() -> None:  # sitl run's few stdout lines: its endpoints at the start, "done" at the end
-        assert proc.stdout is not None
-        for line in proc.stdout:
-            vehicle.lines.append(line)
-            if _READY.match(line):
-                ready.set()
-        ready.set()  # ended: stop waiting
-
-    vehicle.reader = threading.Thread(target=read, daemon=True)
-    vehicle.reader.start()
-    if ready.wait(120.0) and proc.poll() is None and any(_READY.match(line) for line in vehicle.lines):
-        return vehicle
+    try:
+        vehicle = Vehicle(Child("sitl run", cmd, cwd=REPO, log=log), log)
+    except BaseException:
+        log.close()
+        raise
+    try:
+        # sitl run's few stdout lines: its endpoints at the start, "done" at the end
+        vehicle.child.wait_match(_READY.pattern, VEHICLE_START_TIMEOUT_S, stream="out")
+        if vehicle.child.running:
+            return vehicle
+    except ChildError:
+        pass  # ended, or no such line in time
+    except BaseException:
+        stop_vehicle(vehicle)
+        raise
     stop_vehicle(vehicle)
     raise ToolError(f"sitl run did not start: {_last_line((log_dir / 'vehicle.log').read_text())}")
 
 
 def stop_vehicle(vehicle: Vehicle) -> None:
-    proc = vehicle.proc
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(30.0)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(10.0)
-    if vehicle.reader is not None:
-        vehicle.reader.join(10.0)
-    vehicle.log.write("".join(vehicle.lines))
-    vehicle.log.close()
+    try:
+        vehicle.child.stop(VEHICLE_STOP_TIMEOUT_S)
+    finally:
+        vehicle.log.close()
 
 
 def run_example(
@@ -262,33 +244,28 @@ def run_example(
     args = [a.replace("{params}", str(log_dir / "upload.params")) for a in expectation.args]
     if "{params}" in "".join(expectation.args):
         (log_dir / "upload.params").write_text(_PARAMS_FILE, encoding="utf-8")
-    out_path = log_dir / "example.log"
     t0 = time.monotonic()
-    with out_path.open("w", encoding="utf-8") as out:
-        proc = subprocess.Popen(
+    with (log_dir / "example.log").open("w", encoding="utf-8") as log:
+        example = Child(
+            script.name,
             [str(python), str(script), *args],
             cwd=script.parent,
-            stdin=subprocess.DEVNULL,
-            stdout=out,
-            stderr=subprocess.STDOUT,
-            text=True,
             env=_example_env(),
-            start_new_session=True,  # its own process group: mavsdk_server goes with it
+            new_session=True,  # its own process group: mavsdk_server goes with it
+            merge_stderr=True,
+            log=log,
         )
-        timed_out = False
         try:
-            try:
-                code: int | None = proc.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                timed_out = True
-                code = None
+            exited = example.wait(timeout_s)
             seconds = time.monotonic() - t0
-            out.flush()
+            if exited:
+                example.wait_eof(EXAMPLE_EOF_TIMEOUT_S)  # what is still in the pipe
             # what it printed by itself: the KeyboardInterrupt traceback of being stopped is not its own
-            output = out_path.read_text(encoding="utf-8", errors="replace")
+            output = example.output()
         finally:
-            _stop_group(proc)  # a stopped example, an exited one's mavsdk_server, or we were stopped
-    return code, output, seconds, timed_out
+            # a stopped example, an exited one's mavsdk_server, or we were stopped
+            example.stop(EXAMPLE_STOP_TIMEOUT_S, sig=signal.SIGINT)
+    return (example.returncode if exited else None), output, seconds, not exited
 
 
 def _example_env() -> dict[str, str]:
@@ -297,27 +274,6 @@ def _example_env() -> dict[str, str]:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     env.setdefault("PYTHONWARNINGS", "ignore::FutureWarning")
     return env
-
-
-def _stop_group(proc: subprocess.Popen[str]) -> None:
-    """SIGINT (as Ctrl-C would), then SIGKILL, to the example's own process group, until it is empty."""
-    for sig in (signal.SIGINT, signal.SIGKILL):
-        if not _group_alive(proc):
-            return
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, sig)
-        deadline = time.monotonic() + 5.0
-        while time.monotonic() < deadline and _group_alive(proc):
-            time.sleep(0.05)
-
-
-def _group_alive(proc: subprocess.Popen[str]) -> bool:
-    proc.poll()  # reap the leader once it has exited, so that only living members count
-    try:
-        os.killpg(proc.pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
 
 
 def telling_line(output: str) -> str:
@@ -431,8 +387,12 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _isolate(argv: list[str]) -> int:
-    """Re-run this tool in a new network namespace with only the loopback, up."""
+def _isolate(argv: list[str]) -> NoReturn:
+    """Become this tool again in a new network namespace with only the loopback, up.
+
+    unshare execs sh, which execs python, in this very process: the tool itself, with its output, its
+    exit status, and every signal sent to it (Ctrl-C, SIGTERM), with no parent left in between.
+    """
     if os.geteuid() != 0 or shutil.which("unshare") is None or shutil.which("ip") is None:
         raise ToolError("--isolate needs root, unshare and ip")
     rest = [a for a in argv if a != "--isolate"]
@@ -446,13 +406,12 @@ def _isolate(argv: list[str]) -> int:
         sys.executable,
         __file__,
     ]
-    # unshare execs sh, which execs python: the child is the tool itself, and a SIGTERM goes on to it
-    child = subprocess.Popen([*cmd, *rest], env=dict(os.environ, **{_ISOLATED_ENV: "1"}))
+    sys.stdout.flush()
+    sys.stderr.flush()
     try:
-        return child.wait()
-    except KeyboardInterrupt:
-        child.send_signal(signal.SIGTERM)
-        return child.wait()
+        os.execvpe("unshare", [*cmd, *rest], dict(os.environ, **{_ISOLATED_ENV: "1"}))
+    except OSError as exc:
+        raise ToolError(f"--isolate: {exc}") from exc
 
 
 def _stopped(signum: int, frame: object) -> None:  # noqa: ARG001 - the signal handler's signature
@@ -465,7 +424,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         if args.isolate and not os.environ.get(_ISOLATED_ENV):
-            return _isolate(argv)
+            _isolate(argv)
         if not args.speed_factor >= 0.0:
             raise ToolError("--speed-factor must be >= 0")
         if not (args.timeout > 0 and args.stream_s > 0 and args.needs_timeout > 0):
