@@ -5,7 +5,11 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import pytest
+
 from tests.sitl.procs import spawn
+
+pytestmark = pytest.mark.sitl
 
 
 def _figure(text: str, label: str) -> float:
