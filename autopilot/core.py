@@ -123,6 +123,7 @@ class FlightCore:
         self.thrust_norm = 0.0
         self.att_sp: AttitudeSetpoint | None = None
         self.rotor_command: RotorCommand | None = None  # the mixer's last output
+        self._flown: tuple[int, VehicleState, RotorCommand, tuple[float, float, float, float]] | None = None
         self.last_sp: TrajectorySetpoint | None = None
         self._truth_origin: tuple[float, float, float] | None = None
         self._truth_frame: LocalFrame | None = None
@@ -229,6 +230,7 @@ class FlightCore:
         The law acts on the state of its own period; the trajectory setpoint it follows is one
         attitude period older. At n = 1 both run in every period.
         """
+        self._record_flown()
         self._catch_up()
         events: tuple[str, ...] | None = None
         if not self._ran_position:
@@ -302,20 +304,31 @@ class FlightCore:
         except (InvalidSetpointError, ValueError) as exc:
             log.error("control step refused: %s", exc)
             return self._stop_motors(idle=False)
-        self.rotor_command = cmd
         w_max = self.vehicle.rotor_speed_max_rad_s
         s = cmd.speed_rad_s
         norm = (s[0] / w_max, s[1] / w_max, s[2] / w_max, s[3] / w_max)
+        self._flown = (now_us, state, cmd, norm)  # bookkept after the outputs are sent (_record_flown)
+        return ActuatorOutputs(self.sensor_time_us, norm, True, self.lockstep)
+
+    def _record_flown(self) -> None:
+        """What telemetry and the flight log keep of the period just flown: off the critical path,
+        after the outputs went out, before the position loop moves the setpoint on."""
+        flown = self._flown
+        if flown is None:
+            return
+        self._flown = None
+        now_us, state, cmd, norm = flown
+        self.rotor_command = cmd
         self.rotor_norm = norm
         self.thrust_norm = sum(cmd.thrust_n) / (4.0 * self.vehicle.thrust_max_per_rotor_n)
         if self.row_sink is not None and self.last_sp is not None:
             self.row_sink(now_us, state, self.last_sp.pos_enu_m or (math.nan, math.nan, math.nan))
-        return ActuatorOutputs(self.sensor_time_us, norm, True, self.lockstep)
 
     def _stop_motors(self, *, idle: bool) -> ActuatorOutputs:
         self.cascade.position.reset()
         self.att_sp = None
         self.rotor_command = None
+        self._flown = None
         norm = (IDLE_NORM,) * 4 if idle else _STOPPED
         self.rotor_norm = norm
         self.thrust_norm = 0.0

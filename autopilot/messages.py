@@ -254,6 +254,141 @@ class ActuatorOutputs:
     lockstep: bool
 
 
+# --- fast constructors of the messages made every control period -------------------------------------
+#
+# A frozen dataclass's generated __init__ stores each field through object.__setattr__ (its own
+# __setattr__ refuses), a noticeable share of the sensor-to-actuator path, which makes several of these
+# messages each period (the three sensor samples, the state, the wrench, the rotor command, the
+# actuator outputs on both sides of the simulator link). The slot descriptors' __set__ does the same
+# store without the lookup. The constructors below are written out (no code is generated at import);
+# tests/unit/test_messages.py holds each to its class's fields: same parameters, defaults and result,
+# and frozenness, equality, hashing and dataclasses.replace are the dataclass's own.
+
+
+def _setters(cls: type[Any], *names: str) -> tuple[Any, ...]:
+    return tuple(cls.__dict__[name].__set__ for name in names)
+
+
+def _vehicle_state_init() -> Any:
+    ts, pos, vel, q, rate = _setters(
+        VehicleState, "timestamp_us", "pos_enu_m", "vel_enu_m_s", "q_enu_flu", "rate_flu_rad_s"
+    )
+
+    def __init__(  # noqa: N807 - installed as the class's __init__
+        self: VehicleState,
+        timestamp_us: int,
+        pos_enu_m: Vec3 = ZERO3,
+        vel_enu_m_s: Vec3 = ZERO3,
+        q_enu_flu: Quat = QUAT_IDENTITY,
+        rate_flu_rad_s: Vec3 = ZERO3,
+    ) -> None:
+        ts(self, timestamp_us)
+        pos(self, pos_enu_m)
+        vel(self, vel_enu_m_s)
+        q(self, q_enu_flu)
+        rate(self, rate_flu_rad_s)
+
+    return __init__
+
+
+def _wrench_setpoint_init() -> Any:
+    ts, thrust, torque = _setters(WrenchSetpoint, "timestamp_us", "thrust_n", "torque_flu_nm")
+
+    def __init__(self: WrenchSetpoint, timestamp_us: int, thrust_n: float, torque_flu_nm: Vec3) -> None:  # noqa: N807
+        ts(self, timestamp_us)
+        thrust(self, thrust_n)
+        torque(self, torque_flu_nm)
+
+    return __init__
+
+
+def _rotor_command_init() -> Any:
+    ts, thrust, speed, sat = _setters(RotorCommand, "timestamp_us", "thrust_n", "speed_rad_s", "saturated")
+
+    def __init__(  # noqa: N807
+        self: RotorCommand,
+        timestamp_us: int,
+        thrust_n: tuple[float, float, float, float],
+        speed_rad_s: tuple[float, float, float, float],
+        saturated: bool,
+    ) -> None:
+        ts(self, timestamp_us)
+        thrust(self, thrust_n)
+        speed(self, speed_rad_s)
+        sat(self, saturated)
+
+    return __init__
+
+
+def _imu_sample_init() -> Any:
+    ts, accel, gyro = _setters(ImuSample, "timestamp_us", "accel_flu_m_s2", "gyro_flu_rad_s")
+
+    def __init__(self: ImuSample, timestamp_us: int, accel_flu_m_s2: Vec3, gyro_flu_rad_s: Vec3) -> None:  # noqa: N807
+        ts(self, timestamp_us)
+        accel(self, accel_flu_m_s2)
+        gyro(self, gyro_flu_rad_s)
+
+    return __init__
+
+
+def _mag_sample_init() -> Any:
+    ts, field = _setters(MagSample, "timestamp_us", "field_flu_gauss")
+
+    def __init__(self: MagSample, timestamp_us: int, field_flu_gauss: Vec3) -> None:  # noqa: N807
+        ts(self, timestamp_us)
+        field(self, field_flu_gauss)
+
+    return __init__
+
+
+def _baro_sample_init() -> Any:
+    ts, pressure, temperature = _setters(BaroSample, "timestamp_us", "pressure_hpa", "temperature_c")
+
+    def __init__(self: BaroSample, timestamp_us: int, pressure_hpa: float, temperature_c: float) -> None:  # noqa: N807
+        ts(self, timestamp_us)
+        pressure(self, pressure_hpa)
+        temperature(self, temperature_c)
+
+    return __init__
+
+
+def _actuator_outputs_init() -> Any:
+    ts, rotor, armed_, lockstep_ = _setters(
+        ActuatorOutputs, "timestamp_us", "rotor_norm", "armed", "lockstep"
+    )
+
+    def __init__(  # noqa: N807
+        self: ActuatorOutputs,
+        timestamp_us: int,
+        rotor_norm: tuple[float, float, float, float],
+        armed: bool,
+        lockstep: bool,
+    ) -> None:
+        ts(self, timestamp_us)
+        rotor(self, rotor_norm)
+        armed_(self, armed)
+        lockstep_(self, lockstep)
+
+    return __init__
+
+
+FAST_INITS: dict[type[Any], Any] = {
+    VehicleState: _vehicle_state_init(),
+    WrenchSetpoint: _wrench_setpoint_init(),
+    RotorCommand: _rotor_command_init(),
+    ImuSample: _imu_sample_init(),
+    MagSample: _mag_sample_init(),
+    BaroSample: _baro_sample_init(),
+    ActuatorOutputs: _actuator_outputs_init(),
+}
+"""The hot message types and their written-out constructors, installed as their ``__init__``."""
+
+for _cls, _init in FAST_INITS.items():
+    _init.__qualname__ = f"{_cls.__qualname__}.__init__"
+    _init.__doc__ = _cls.__init__.__doc__
+    _cls.__init__ = _init
+
+
 MESSAGE_TYPES: tuple[type[Any], ...] = (
     VehicleState,
     TrajectorySetpoint,

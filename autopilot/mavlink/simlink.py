@@ -145,8 +145,14 @@ class SimLink:
                     msg = codec.decode_frame(frame)  # a signed frame, or counted as bad
                     if msg is not None:
                         self._on_message(msgid, msg, None)
-                    continue
-                self._on_message(msgid, None, values)
+                elif msgid == _SENSOR_ID:  # the lockstep critical path: straight to the sample
+                    try:
+                        self._on_sensor(values)
+                    except HilDecodeError as exc:
+                        self.counters.rejected_messages += 1
+                        log.debug("rejected message %d: %s", msgid, exc)
+                else:
+                    self._on_message(msgid, None, values)
             else:
                 msg = codec.decode_frame(frame)
                 if msg is not None:
