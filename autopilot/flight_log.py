@@ -24,7 +24,7 @@ from autopilot.mavlink.hil import HIL_STATE_QUATERNION, HilDecodeError, hil_stat
 from autopilot.messages import GroundTruth, VehicleState
 from autopilot.rotation import Vec3
 
-HEADER = (
+STATE_COLUMNS = (
     "time_us",
     "x_enu_m",
     "y_enu_m",
@@ -36,6 +36,11 @@ HEADER = (
     "qx",
     "qy",
     "qz",
+)
+"""The state columns every CSV log of a run starts with (``sitl.truth`` writes the same ones)."""
+
+HEADER = (
+    *STATE_COLUMNS,
     "truth_x_enu_m",
     "truth_y_enu_m",
     "truth_z_enu_m",

@@ -10,22 +10,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from autopilot.flight_log import STATE_COLUMNS
 from autopilot.geodesy import LocalFrame
 from autopilot.messages import GroundTruth
 from sitl.dynamics import PlantState
 
 HEADER = (
-    "time_us",
-    "x_enu_m",
-    "y_enu_m",
-    "z_enu_m",
-    "vx_enu_m_s",
-    "vy_enu_m_s",
-    "vz_enu_m_s",
-    "qw",
-    "qx",
-    "qy",
-    "qz",
+    *STATE_COLUMNS,
     "p_rad_s",
     "q_rad_s",
     "r_rad_s",

@@ -28,6 +28,17 @@ def spawn(args: list[str], name: str, env: dict[str, str] | None = None) -> Chil
     return Child(name, [PYTHON, *args], cwd=REPO, env=dict(os.environ, **(env or {})))
 
 
+def stop_pair(autopilot: Child, plant: Child, timeout_s: float = 20.0) -> None:
+    """SIGTERM to both (so each writes its logs), then wait for each with a timeout, SIGKILL after it."""
+    autopilot.terminate()
+    plant.terminate()
+    for proc in (autopilot, plant):
+        try:
+            proc.wait(timeout_s)
+        finally:
+            proc.kill()
+
+
 # Plant and autopilot share one CPU, as `sitl run` does in lockstep (sitl.placement explains why);
 # the test process, MAVSDK and MAVProxy keep the other CPUs.
 PAIR_CPU = placement.lockstep_cpu()

@@ -34,7 +34,7 @@ from pymavlink.dialects.v20 import common as m2
 
 from autopilot.mavlink.codec import MavlinkCodec, MAVLinkMessage
 from sitl.supervisor import Child
-from tests.sitl.procs import start_autopilot, start_plant, wall_client_params
+from tests.sitl.procs import start_autopilot, start_plant, stop_pair, wall_client_params
 
 pytestmark = pytest.mark.sitl
 
@@ -418,13 +418,7 @@ def sitl(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Sitl]:
     finally:
         if gcs is not None:
             gcs.close()
-        autopilot.terminate()
-        plant.terminate()
-        for proc in (autopilot, plant):
-            try:
-                proc.wait(20.0)
-            finally:
-                proc.kill()
+        stop_pair(autopilot, plant)
 
 
 # --- commands: arguments ----------------------------------------------------------------------------------

@@ -19,7 +19,7 @@ from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
 from sitl.supervisor import Child
-from tests.sitl.procs import read_csv, start_autopilot, start_plant, wall_client_params
+from tests.sitl.procs import read_csv, start_autopilot, start_plant, stop_pair, wall_client_params
 
 pytestmark = pytest.mark.sitl
 
@@ -48,13 +48,7 @@ def sitl(request: pytest.FixtureRequest, tmp_path: Path) -> AsyncIterator[Sitl]:
     try:
         yield vehicle
     finally:
-        vehicle.autopilot.terminate()
-        vehicle.plant.terminate()
-        for proc in (vehicle.autopilot, vehicle.plant):
-            try:
-                proc.wait(20.0)
-            finally:
-                proc.kill()
+        stop_pair(vehicle.autopilot, vehicle.plant)
 
 
 async def first(stream: AsyncIterator[object], predicate: object, timeout_s: float) -> object:

@@ -23,6 +23,7 @@ from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from mavsdk.plugins.mission_raw import MissionItem as RawItem
 
 from autopilot.nav.mission import Command, Frame, MissionItem, MissionType
+from tests.sitl.procs import stop_pair
 from tests.sitl.test_mavsdk import Sitl, first, start_vehicle
 
 pytestmark = pytest.mark.sitl
@@ -45,13 +46,7 @@ def vehicle(tmp_path: Path) -> Iterator[Sitl]:
     try:
         yield sitl
     finally:
-        sitl.autopilot.terminate()
-        sitl.plant.terminate()
-        for proc in (sitl.autopilot, sitl.plant):
-            try:
-                proc.wait(20.0)
-            finally:
-                proc.kill()
+        stop_pair(sitl.autopilot, sitl.plant)
 
 
 def example_geofence_items(lat_deg: float, lon_deg: float) -> list[RawItem]:

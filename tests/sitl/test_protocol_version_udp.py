@@ -19,7 +19,7 @@ from autopilot.mavlink import protocol_version
 from autopilot.mavlink.codec import MavlinkCodec, MAVLinkMessage
 from sitl.supervisor import Child
 from tests.protocol_version_wire import expected_frame, fields_of
-from tests.sitl.procs import start_autopilot, start_plant
+from tests.sitl.procs import start_autopilot, start_plant, stop_pair
 
 pytestmark = pytest.mark.sitl
 protocol_version.register()  # the GCS codec decodes message 300 too (pymavlink 2.4.50 lacks it)
@@ -104,13 +104,7 @@ def sitl(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Sitl]:
     finally:
         if gcs is not None:
             gcs.close()
-        autopilot.terminate()
-        plant.terminate()
-        for proc in (autopilot, plant):
-            try:
-                proc.wait(20.0)
-            finally:
-                proc.kill()
+        stop_pair(autopilot, plant)
 
 
 def _check_sitl_reply(replies: list[tuple[MAVLinkMessage, bytes]], command: int) -> None:
