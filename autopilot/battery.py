@@ -1,34 +1,45 @@
-"""The battery the telemetry reports: a nominal pack that drains with armed time.
+"""The simulated battery the autopilot reports and acts on, as PX4's SITL ``BatterySimulator`` does.
 
-The simulator sends no battery reading (PX4's SITL reports a simulated one too), so the vehicle
-reports a 4-cell LiPo that drains linearly over ``ENDURANCE_S`` of armed time. The plant's own
-battery-sag model (``[model] battery_sag`` of a vehicle file) is separate and unseen by the autopilot.
+The simulator sends no battery reading, so the autopilot simulates its pack: the charge falls
+linearly with armed time, from full to empty in ``SIM_BAT_DRAIN`` seconds, and never below
+``SIM_BAT_MIN_PCT`` (PX4's defaults, 60 s and 50 %, keep a default flight above every failsafe level;
+set the floor lower to test them). Unlike PX4's simulator the charge is not refilled at disarm (only
+by a reboot), so that arming with a low pack can be refused as on a real vehicle. The voltage is a
+4-cell LiPo's, linear in the charge. The plant's own battery-sag model (``[model] battery_sag`` of a
+vehicle file) is separate and unseen by the autopilot.
 """
 
 from __future__ import annotations
 
+from autopilot.params import ParamStore
+
 FULL_V = 16.8
 EMPTY_V = 13.2
-ENDURANCE_S = 20.0 * 60.0
 
 
-class NominalBattery:
-    """Charge used by armed time [s]; voltage linear in the charge used."""
+class SimBattery:
+    """Charge used by armed time, floored at ``SIM_BAT_MIN_PCT``; voltage linear in the charge.
 
-    __slots__ = ("armed_time_s",)
+    Args:
+        params: the parameter table (``SIM_BAT_DRAIN``, ``SIM_BAT_MIN_PCT``, read at every update).
+    """
 
-    def __init__(self) -> None:
-        self.armed_time_s = 0.0
+    __slots__ = ("_params", "used")
+
+    def __init__(self, params: ParamStore) -> None:
+        self._params = params
+        self.used = 0.0  # charge used, in [0, 1]
 
     def update(self, dt_s: float, *, armed: bool) -> None:
         """``dt_s`` [s] more of flight software time, armed or not."""
         if armed:
-            self.armed_time_s += dt_s
+            floor = self._params.get("SIM_BAT_MIN_PCT") / 100.0
+            drained = self.used + dt_s / self._params.get("SIM_BAT_DRAIN")
+            self.used = max(self.used, min(drained, 1.0 - floor))
 
-    @property
-    def used(self) -> float:
-        """Charge used, in [0, 1]."""
-        return min(1.0, self.armed_time_s / ENDURANCE_S)
+    def reset(self) -> None:
+        """A full pack (reboot)."""
+        self.used = 0.0
 
     @property
     def remaining(self) -> float:

@@ -27,7 +27,7 @@ from collections.abc import Callable
 from typing import Protocol
 
 from autopilot.airframe import STANDARD_GRAVITY_M_S2, Vehicle
-from autopilot.battery import NominalBattery
+from autopilot.battery import SimBattery
 from autopilot.control.cascade import Cascade, InvalidSetpointError
 from autopilot.estimation import Estimator
 from autopilot.geodesy import LocalFrame
@@ -112,7 +112,7 @@ class FlightCore:
         self.mission_store = MissionStore()
         self.executor = MissionExecutor(self.mission_store, params, self.to_local, self.home_amsl)
         self.navigator.attach_mission(self.executor)
-        self.battery = NominalBattery()
+        self.battery = SimBattery(params)
         self.row_sink: RowSink | None = None
         self.t0_us: int | None = None  # time of the first sample of the current timeline
         self.sensor_time_us = 0

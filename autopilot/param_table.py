@@ -64,6 +64,7 @@ _CA = "Control allocation (seed eq. 32-37, step 22)"
 _LOOP = "Loop rates"
 _NAV = "Navigation (PX4 names and meanings)"
 _SYS = "System"
+_FS = "Failsafes and arming checks (PX4 names; defaults PX4's unless the description says otherwise)"
 
 PARAMS: tuple[ParamDef, ...] = (
     # --- position PID, one gain per world axis (ENU x East, y North, z Up) -----------------------
@@ -225,6 +226,75 @@ PARAMS: tuple[ParamDef, ...] = (
         _NAV,
         "Armed on the ground without taking off for this long: auto-disarm (0 or less: never).",
     ),
+    # --- failsafes -----------------------------------------------------------------------------------
+    _f("COM_FAIL_ACT_T", 5.0, 0.0, 25.0, "s", _FS, "Hold this long before a deferrable failsafe action."),
+    _f("COM_DL_LOSS_T", 10.0, 5.0, 300.0, "s", _FS, "No ground-station HEARTBEAT for this long: link lost."),
+    _i(
+        "NAV_DLL_ACT",
+        2,
+        0,
+        6,
+        "",
+        _FS,
+        "Link-loss action: 0 off, 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm (PX4 ships 0; a vehicle "
+        "without RC needs one, so 2 here).",
+    ),
+    _i(
+        "COM_DLL_EXCEPT",
+        0,
+        0,
+        7,
+        "",
+        _FS,
+        "Modes without link-loss action: bit 0 Mission, 1 Hold, 2 Offboard.",
+    ),
+    _i(
+        "COM_OBL_RC_ACT",
+        0,
+        0,
+        7,
+        "",
+        _FS,
+        "Offboard-loss action: 0 Position, 1 Altitude, 2 Manual, 5 Hold (all Hold: no RC), 3 Return, "
+        "4 Land, 6 Terminate, 7 Disarm.",
+    ),
+    _i(
+        "EKF2_NOAID_TOUT", 5000000, 500000, 10000000, "us", _FS, "No GNSS fused for this long: position lost."
+    ),
+    _f("SIM_BAT_DRAIN", 60.0, 1.0, 86400.0, "s", _FS, "Simulated pack: armed time from full to empty."),
+    _f("SIM_BAT_MIN_PCT", 50.0, 0.0, 100.0, "%", _FS, "Simulated pack: the charge never drops below this."),
+    _f(
+        "BAT_LOW_THR",
+        0.15,
+        0.12,
+        0.5,
+        "",
+        _FS,
+        "Charge fraction of the low-battery warning; arming refused below.",
+    ),
+    _f("BAT_CRIT_THR", 0.07, 0.05, 0.5, "", _FS, "Charge fraction of the critical level."),
+    _f("BAT_EMERGEN_THR", 0.05, 0.03, 0.5, "", _FS, "Charge fraction of the emergency level."),
+    _i(
+        "COM_LOW_BAT_ACT",
+        3,
+        0,
+        3,
+        "",
+        _FS,
+        "Battery action: 0 warn, 2 Land at critical, 3 Return at critical and Land at emergency (PX4 ships "
+        "0: 3 here).",
+    ),
+    _i(
+        "GF_ACTION",
+        2,
+        0,
+        5,
+        "",
+        _FS,
+        "Geofence action: 0 none, 1 warn, 2 Hold, 3 Return, 4 Terminate, 5 Land.",
+    ),
+    _f("GF_MAX_HOR_DIST", 0.0, 0.0, 10000.0, "m", _FS, "Largest horizontal distance from home (0: off)."),
+    _f("GF_MAX_VER_DIST", 0.0, 0.0, 10000.0, "m", _FS, "Largest height above home (0: off)."),
     # --- system ---------------------------------------------------------------------------------------
     _i("MAV_SYS_ID", 1, 1, 250, "", _SYS, "MAVLink system id (instance N uses 1+N unless set)."),
     _i("SYS_AUTOSTART", 4001, 0, 9999999, "", _SYS, "Airframe id, as PX4 numbers them (4001: generic quad)."),

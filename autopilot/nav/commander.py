@@ -14,9 +14,11 @@ DO_SET_HOME set it explicitly. The landed state follows the land detector and th
 after a takeoff command, IN_AIR once 0.5 m up (or at once in OFFBOARD and AUTO.MISSION, which fly
 from the ground on their own setpoints), LANDING while a landing runs.
 
-The failsafe state machine belongs here: its conditions (link loss, position loss, geofence,
-battery) are the commander's to watch, and its action, like the disarms above, overrides what the
-navigator's mode would fly (PX4's ``commander/failsafe``).
+The failsafes are the commander's too (PX4's ``commander/failsafe``): each period it gathers the
+conditions (:mod:`autopilot.nav.safety`: link and offboard timers, the core's :class:`Health`, the
+battery, the geofence) and runs the state machine of :mod:`autopilot.nav.failsafe`; its
+:attr:`Commander.decision` is what the navigator flies instead of the operator's mode. The same
+conditions refuse arming (:func:`~autopilot.nav.safety.arming_refusal`).
 """
 
 from __future__ import annotations
@@ -26,7 +28,10 @@ import math
 from typing import Protocol
 
 from autopilot.messages import VehicleState
+from autopilot.nav.failsafe import NO_FAILSAFE, Action, Decision, Failsafe
+from autopilot.nav.geofence import Geofence
 from autopilot.nav.land_detector import LandDetector
+from autopilot.nav.safety import HEALTHY, Conditions, Health, arming_refusal, failsafe_triggers
 from autopilot.nav.types import ACCEPTED, Events, FlightMode, Home, LandedState, Outcome, Result
 from autopilot.params import ParamStore
 from autopilot.rotation import Vec3, quat_yaw
@@ -54,6 +59,13 @@ class ArmingListener(Protocol):
     def on_disarmed(self) -> None:
         """The vehicle disarmed."""
 
+    @property
+    def user_mode(self) -> FlightMode:
+        """The mode the operator chose (what flies when no failsafe acts)."""
+
+    def offboard_lost(self, now_us: int) -> bool:
+        """The operator chose OFFBOARD and its setpoints are older than ``COM_OF_LOSS_T``."""
+
 
 def yaw_of(state: VehicleState) -> float:
     """ENU yaw of ``state`` [rad]."""
@@ -79,6 +91,13 @@ class Commander:
         self._armed_at_us = 0
         self._home_from_arming = False  # home is where the vehicle armed (or was set), not provisional
         self._home_set_explicitly = False
+        self.failsafe = Failsafe(params.get("COM_FAIL_ACT_T"))
+        self.decision: Decision = NO_FAILSAFE
+        self.geofence = Geofence()
+        self.health: Health = HEALTHY  # the flight core's, set before each update
+        self.gcs_last_us: int | None = None  # last ground-station HEARTBEAT (None: never one)
+        self.terminated = False
+        self.fence_breach: str | None = None
 
     def bind(self, listener: ArmingListener) -> None:
         """The navigator that arming and disarming concern."""
@@ -106,7 +125,22 @@ class Commander:
         if self.armed:
             return ACCEPTED
         if state is None and not force:
-            return Outcome(Result.DENIED, "Arming denied: no position estimate yet")
+            return Outcome(Result.TEMPORARILY_REJECTED, "Arming denied: no position estimate yet")
+        if not force:
+            if state is not None and self.home is None:
+                self.update_home(state)
+            if state is not None:
+                self.fence_breach = self._fence(state)
+            check = arming_refusal(
+                self._params,
+                self.conditions(now_us),
+                has_state=state is not None,
+                has_home=self.home is not None,
+            )
+            if check is not None:
+                return Outcome(Result.TEMPORARILY_REJECTED, check)
+        elif self.terminated:
+            return Outcome(Result.TEMPORARILY_REJECTED, "Arming denied: flight terminated, reboot first")
         refusal = self._listener.arming_refusal() if self._listener is not None else None
         if refusal is not None:
             return refusal
@@ -132,6 +166,54 @@ class Commander:
         self._disarm("Disarmed" if not self.in_air else "Killed in the air")
         return ACCEPTED
 
+    def terminate(self) -> None:
+        """Flight termination: motors off at once, and no arming again until a reboot."""
+        self.terminated = True
+        if self.armed:
+            self._disarm("Flight terminated")
+
+    def on_gcs_heartbeat(self, now_us: int) -> None:
+        """A ground station's HEARTBEAT at ``now_us`` [µs] (keeps the data link alive)."""
+        self.gcs_last_us = now_us
+
+    def gcs_lost(self, now_us: int) -> bool:
+        """A ground station was seen and has been silent for ``COM_DL_LOSS_T``."""
+        last = self.gcs_last_us
+        return last is not None and now_us - last > self._params.get("COM_DL_LOSS_T") * 1e6
+
+    def conditions(self, now_us: int) -> Conditions:
+        """This period's failsafe conditions (the fence as last checked)."""
+        listener = self._listener
+        mode = listener.user_mode if listener is not None else FlightMode.AUTO_LOITER
+        return Conditions(
+            self.health,
+            mode,
+            landing=self.landed is LandedState.LANDING,
+            gcs_lost=self.gcs_lost(now_us),
+            offboard_lost=listener is not None and self.armed and listener.offboard_lost(now_us),
+            fence_breach=self.fence_breach,
+            terminated=self.terminated,
+        )
+
+    def _fence(self, state: VehicleState) -> str | None:
+        p = self._params
+        home = self.home.pos_enu_m if self.home is not None else None
+        return self.geofence.breach(state.pos_enu_m, home, p.get("GF_MAX_HOR_DIST"), p.get("GF_MAX_VER_DIST"))
+
+    def _run_failsafe(self, now_us: int, state: VehicleState | None) -> None:
+        """The failsafe state machine on this period's conditions; its events go out as STATUSTEXT."""
+        self.fence_breach = self._fence(state) if state is not None else None
+        self.failsafe.set_hold_delay(self._params.get("COM_FAIL_ACT_T"))
+        triggers = failsafe_triggers(self._params, self.conditions(now_us))
+        self.decision = self.failsafe.update(now_us, triggers, armed=self.armed)
+        for text in self.decision.events:
+            self._events.add(text)
+        action = self.decision.action
+        if self.armed and action is Action.TERMINATE:
+            self.terminate()
+        elif self.armed and action is Action.DISARM:
+            self._disarm("Failsafe: disarmed")
+
     def _disarm(self, text: str) -> None:
         self.armed = False
         self.landed = LandedState.ON_GROUND
@@ -151,6 +233,12 @@ class Commander:
 
     # --- each position-loop period ---------------------------------------------------------------
 
+    def update_home(self, state: VehicleState) -> None:
+        """A provisional home at the estimate until arming (PX4 sets home at the first good fix);
+        arming replaces it with the arming position."""
+        if self.home is None or not self._home_from_arming:
+            self.home = Home(state.pos_enu_m, yaw_of(state))
+
     def update(
         self, now_us: int, state: VehicleState | None, mode: FlightMode, thrust_fraction: float
     ) -> Readiness:
@@ -162,10 +250,9 @@ class Commander:
             mode: the navigator's current mode (some modes fly from the ground).
             thrust_fraction: last commanded collective thrust over hover thrust (land detector).
         """
-        if not self.armed and state is not None and (self.home is None or not self._home_from_arming):
-            # a provisional home as soon as there is an estimate (PX4 sets home at the first good fix);
-            # arming replaces it with the arming position
-            self.home = Home(state.pos_enu_m, yaw_of(state))
+        if not self.armed and state is not None:
+            self.update_home(state)
+        self._run_failsafe(now_us, state)
         if not self.armed or state is None:
             return Readiness.DISARMED
         height = state.pos_enu_m[2] - self.home_z()

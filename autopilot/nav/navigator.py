@@ -15,6 +15,12 @@ period. Whether the vehicle may fly (arming, home, landed state, automatic disar
   :meth:`Navigator.attach_mission`);
 * ``OFFBOARD`` — :mod:`~autopilot.nav.modes.offboard`.
 
+A failsafe (the commander's :attr:`~autopilot.nav.commander.Commander.decision`) flies Hold, Return
+or Land in place of the operator's mode, as PX4's navigator flies the failsafe's nav state: the mode
+reported is the one flown, and the operator's (:attr:`Navigator.user_mode`) resumes when the failsafe
+clears by its condition (offboard setpoints back, a link back during the hold delay). An operator's
+mode change takes over from a failsafe that allows it.
+
 It never touches MAVLink, sockets or a clock: time is ``now_us`` from the caller.
 """
 
@@ -24,6 +30,7 @@ import math
 
 from autopilot.messages import TrajectorySetpoint, VehicleState
 from autopilot.nav.commander import Commander, Readiness
+from autopilot.nav.failsafe import Action
 from autopilot.nav.guidance import Guidance
 from autopilot.nav.modes.base import Mode
 from autopilot.nav.modes.hold import HoldMode
@@ -64,6 +71,8 @@ class Navigator:
 
     def _start(self) -> None:
         self.mode = FlightMode.AUTO_LOITER
+        self._fs_action = Action.NONE  # the failsafe action being flown
+        self._resume: FlightMode | None = None  # the operator's mode while a failsafe flies another
         self.guidance = Guidance(self.params)
         self.hold_mode = HoldMode(self)
         self.takeoff_mode = TakeoffMode(self)
@@ -99,17 +108,30 @@ class Navigator:
     def arming_refusal(self) -> Outcome | None:
         """Why the current mode cannot be armed in, or None."""
         if self.mode is FlightMode.OFFBOARD and self.offboard_mode.target is None:
-            return Outcome(Result.DENIED, "Arming denied: offboard mode without setpoints")
+            return Outcome(Result.TEMPORARILY_REJECTED, "Arming denied: offboard mode without setpoints")
         if self.mode is FlightMode.AUTO_MISSION and not self.mission_mode.available():
-            return Outcome(Result.DENIED, "Arming denied: no valid mission")
+            return Outcome(Result.TEMPORARILY_REJECTED, "Arming denied: no valid mission")
         return None
 
     def on_armed(self, state: VehicleState) -> None:
         """Arming: the trajectory starts at the vehicle, at rest."""
         self.guidance.start(state)
 
+    @property
+    def user_mode(self) -> FlightMode:
+        """The mode the operator chose (the one flown unless a failsafe acts)."""
+        return self._resume if self._resume is not None else self.mode
+
+    def offboard_lost(self, now_us: int) -> bool:
+        """The operator chose OFFBOARD and its setpoints are older than ``COM_OF_LOSS_T``."""
+        return self.user_mode is FlightMode.OFFBOARD and not self.offboard_mode.fresh(now_us)
+
     def on_disarmed(self) -> None:
         """Disarming: no trajectory; the modes that end on the ground give way to AUTO.LOITER."""
+        if self._resume is not None:
+            self.mode = self._resume if self._resume is not FlightMode.OFFBOARD else FlightMode.AUTO_LOITER
+        self._resume = None
+        self._fs_action = Action.NONE
         self.guidance.smoother = None
         if self.mode is not FlightMode.OFFBOARD:
             self.offboard_mode.target = None
@@ -141,6 +163,9 @@ class Navigator:
 
     def set_mode(self, mode: FlightMode, now_us: int, state: VehicleState | None) -> Outcome:
         """Switch flight mode (DO_SET_MODE)."""
+        taken = self._take_over()
+        if taken is not None:
+            return taken
         if mode is self.mode:
             return ACCEPTED
         if mode is FlightMode.OFFBOARD:
@@ -175,15 +200,15 @@ class Navigator:
         altitude_above_home_m: float | None,
     ) -> Outcome:
         """AUTO.TAKEOFF to ``altitude_above_home_m`` (None or NaN: ``MIS_TAKEOFF_ALT``)."""
-        return self.takeoff_mode.enter(state, altitude_above_home_m)
+        return self._take_over() or self.takeoff_mode.enter(state, altitude_above_home_m)
 
     def land(self, now_us: int, state: VehicleState | None) -> Outcome:
         """AUTO.LAND where the vehicle is."""
-        return self.land_mode.enter(state)
+        return self._take_over() or self.land_mode.enter(state)
 
     def rtl(self, now_us: int, state: VehicleState | None) -> Outcome:
         """AUTO.RTL: climb, return, descend, land."""
-        return self.rtl_mode.enter()
+        return self._take_over() or self.rtl_mode.enter()
 
     def reposition(
         self, now_us: int, state: VehicleState | None, target_enu_m: Vec3, yaw_rad: float | None
@@ -193,6 +218,9 @@ class Navigator:
             return Outcome(Result.TEMPORARILY_REJECTED, "Reposition denied: take off first")
         if not all(math.isfinite(c) for c in target_enu_m):
             return Outcome(Result.DENIED, "Reposition denied: target not finite")
+        taken = self._take_over()
+        if taken is not None:
+            return taken
         self.guidance.hold = target_enu_m
         if yaw_rad is not None and math.isfinite(yaw_rad):
             self.guidance.hold_yaw = wrap_pi(yaw_rad)
@@ -208,6 +236,65 @@ class Navigator:
             return Outcome(Result.DENIED, f"Speed {speed_m_s:g} m/s out of range")
         self.guidance.speed_override = speed_m_s
         return ACCEPTED
+
+    def _take_over(self) -> Outcome | None:
+        """An operator's mode command: refused (the Outcome) while the failsafe in force forbids it;
+        else the failsafe actions that a mode change clears end, and the operator's mode flies."""
+        fs = self.commander.failsafe
+        if not fs.user_may_change_mode():
+            return Outcome(Result.TEMPORARILY_REJECTED, "Mode change denied: failsafe in force")
+        if fs.active:
+            for text in fs.on_user_mode_change():
+                self.events.add(text)
+            self.commander.decision = fs.decision
+        self._resume = None  # the operator's choice replaces the mode a failsafe would resume
+        if fs.decision.action is Action.NONE:
+            self._fs_action = Action.NONE
+        return None
+
+    def _apply_failsafe(self, now_us: int, state: VehicleState) -> None:
+        """Fly the commander's failsafe decision: enter its mode when it changes, resume the
+        operator's mode when it ends."""
+        action = self.commander.decision.action
+        if action not in (Action.HOLD, Action.RTL, Action.LAND, Action.DESCEND):
+            action = Action.NONE  # Disarm and Terminate act in the commander; Warn flies nothing
+        if action is self._fs_action:
+            return
+        previous, self._fs_action = self._fs_action, action
+        if action is Action.NONE:
+            self._resume_user_mode(now_us, state)
+            return
+        if previous is Action.NONE:
+            self._resume = self.mode
+            if self.mode is FlightMode.AUTO_MISSION and self.mission_mode.runner is not None:
+                self.mission_mode.runner.pause()
+        if action is Action.HOLD:
+            self.guidance.hold_here(state)
+            self.mode = FlightMode.AUTO_LOITER
+        elif action is Action.RTL and self.mode is not FlightMode.AUTO_RTL:
+            if not self.rtl_mode.enter().ok:
+                self.land_mode.enter(state)
+        elif action in (Action.LAND, Action.DESCEND) and self.mode is not FlightMode.AUTO_LAND:
+            self.land_mode.enter(state)
+
+    def _resume_user_mode(self, now_us: int, state: VehicleState) -> None:
+        resume, self._resume = self._resume, None
+        if resume is None or resume is self.mode:
+            return
+        if resume is FlightMode.OFFBOARD and self.offboard_mode.fresh(now_us):
+            self.mode = resume
+        elif resume is FlightMode.AUTO_MISSION and self.mission_mode.runner is not None:
+            if self.mission_mode.runner.start(now_us, state).ok:
+                self.mode = resume
+        elif resume is FlightMode.AUTO_RTL:
+            self.rtl_mode.enter()
+        elif resume is FlightMode.AUTO_LAND:
+            self.land_mode.enter(state)
+        elif resume is FlightMode.POSCTL:
+            self.mode = resume
+        else:
+            return  # takeoff or loiter: keep holding where the failsafe held
+        self.events.add(f"Failsafe over: {self.mode.value}")
 
     def offboard_setpoint(self, target: OffboardTarget) -> None:
         """A new external setpoint (any time; used in OFFBOARD)."""
@@ -229,6 +316,8 @@ class Navigator:
         readiness = self.commander.update(now_us, state, self.mode, thrust_fraction)
         if readiness is Readiness.DISARMED or state is None:
             return self._output(now_us, None, idle=False)
+        if readiness is Readiness.FLYING:
+            self._apply_failsafe(now_us, state)
         if readiness is Readiness.IDLE:
             self.guidance.follow(state, (0.0, 0.0, 0.0))
             self.guidance.hold_here(state)

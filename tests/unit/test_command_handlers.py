@@ -61,7 +61,7 @@ ARM = m2.MAV_CMD_COMPONENT_ARM_DISARM
 
 
 def test_arm_without_an_estimate_is_denied_and_forced_is_accepted(bench: VehicleBench) -> None:
-    answer(bench.long(ARM, 1), ARM, DENIED, "Arming denied: no position estimate yet")
+    answer(bench.long(ARM, 1), ARM, TEMP, "Arming denied: no position estimate yet")
     assert not bench.nav.armed
     answer(bench.long(ARM, 1, 21196), ARM, ACCEPTED)
     assert bench.nav.armed

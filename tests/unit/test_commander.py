@@ -28,7 +28,7 @@ def test_arming_is_denied_without_an_estimate_and_allowed_when_forced() -> None:
     nav = navigator()
     c = nav.commander
     refused = c.arm(T0_US, None)
-    assert refused.result is Result.DENIED
+    assert refused.result is Result.TEMPORARILY_REJECTED
     assert refused.reason == "Arming denied: no position estimate yet"
     assert not c.armed
     assert nav.events.drain() == ()
@@ -60,7 +60,7 @@ def test_offboard_without_setpoints_cannot_be_armed_even_forced() -> None:
     nav.offboard_mode.target = None  # the setpoints are gone again
     for force in (False, True):
         refused = nav.commander.arm(T0_US, st, force=force)
-        assert refused.result is Result.DENIED
+        assert refused.result is Result.TEMPORARILY_REJECTED
         assert refused.reason == "Arming denied: offboard mode without setpoints"
     nav.offboard_setpoint(OffboardTarget(T0_US, pos_enu_m=(0.0, 0.0, 2.0)))
     assert nav.commander.arm(T0_US, st).ok
@@ -72,7 +72,7 @@ def test_mission_mode_without_a_mission_cannot_be_armed() -> None:
     flight.upload([])  # an empty plan: no mission
     nav.mode = FlightMode.AUTO_MISSION  # (set_mode refuses it; a cleared mission leaves the mode)
     refused = nav.commander.arm(T0_US, flight.state)
-    assert refused.result is Result.DENIED
+    assert refused.result is Result.TEMPORARILY_REJECTED
     assert refused.reason == "Arming denied: no valid mission"
     assert not nav.commander.armed
 

@@ -291,7 +291,7 @@ def test_offboard_needs_a_setpoint_younger_than_com_of_loss_t() -> None:
     assert flight.nav.mode is FlightMode.OFFBOARD
 
 
-def test_offboard_flies_the_setpoint_unsmoothed_and_falls_back_to_loiter_when_it_is_lost() -> None:
+def test_offboard_flies_the_setpoint_unsmoothed_holds_when_it_is_lost_and_resumes() -> None:
     flight = Flight()
     flight.airborne(3.0)
     target = OffboardTarget(flight.t_us, pos_enu_m=(2.0, 1.0, 4.0), yaw_rad=1.0, yaw_rate_rad_s=0.1)
@@ -311,14 +311,20 @@ def test_offboard_flies_the_setpoint_unsmoothed_and_falls_back_to_loiter_when_it
     # no newer setpoint: within COM_OF_LOSS_T (1 s) offboard goes on, then holds where it is
     flight.run_until(lambda o: o.mode is not FlightMode.OFFBOARD, 2.0)
     assert 1_000_000 < flight.t_us - velocity.timestamp_us <= 1_000_000 + 20_000
-    assert flight.events[-1] == "Offboard setpoints lost: holding position"
+    # the failsafe's Hold (COM_OBL_RC_ACT 0: Position, which is Hold without RC), not deferred
+    assert flight.events[-1] == "Failsafe: offboard setpoints lost: hold"
     assert flight.nav.mode is FlightMode.AUTO_LOITER
+    assert flight.nav.user_mode is FlightMode.OFFBOARD
     lost_at = flight.pos
     flight.run(5.0)
     assert math.dist(flight.pos, lost_at) < 1.0  # brakes from 1 m/s and holds near there
     final = flight.run(1.0)[-1].setpoint
     assert final is not None
     assert final.vel_enu_m_s == (0.0, 0.0, 0.0)
+    # setpoints again: the operator's OFFBOARD resumes (PX4: the fallback clears with its condition)
+    flight.nav.offboard_setpoint(OffboardTarget(flight.t_us, pos_enu_m=(0.0, 0.0, 5.0)))
+    flight.run_until(lambda o: o.mode is FlightMode.OFFBOARD, 0.1)
+    assert "Failsafe cleared: offboard setpoints lost" in flight.events
 
 
 def test_offboard_attitude_target_bypasses_the_position_loop() -> None:
