@@ -26,14 +26,13 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from pymavlink.dialects.v20 import common as mavlink2
-
 from autopilot.airframe import Vehicle
 from autopilot.clock import ClockResetError, LockstepClock, WallClock
 from autopilot.core import FlightCore
 from autopilot.flight_log import FlightLog
 from autopilot.health import LoopHealth
 from autopilot.mavlink.codec import MavlinkCodec
+from autopilot.mavlink.encoders import event_severity
 from autopilot.mavlink.ground import GroundInterface, wall_us
 from autopilot.mavlink.link import LinkConfig
 from autopilot.mavlink.mission_service import MissionService
@@ -118,6 +117,7 @@ class FlightController:
             script=script,
             origin_lla=config.origin_lla,
         )
+        self.core.navigator.commander.link_clock = wall_us  # the ground station's time is the wall's
         self.clock: LockstepClock | WallClock = (
             LockstepClock() if config.lockstep else loop_wall_clock(p, self.core.period_us)
         )
@@ -190,7 +190,7 @@ class FlightController:
         for text in events:
             log.info("%s", text)
             if self.ground is not None:
-                self.ground.statustext(text, mavlink2.MAV_SEVERITY_INFO)
+                self.ground.statustext(text, event_severity(text))
         if self.ground is None:
             return
         executor = self.core.executor

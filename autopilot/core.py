@@ -24,7 +24,6 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable
-from typing import Protocol
 
 from autopilot.airframe import STANDARD_GRAVITY_M_S2, Vehicle
 from autopilot.battery import SimBattery
@@ -46,9 +45,11 @@ from autopilot.messages import (
 from autopilot.nav.mission import MissionStore
 from autopilot.nav.mission_executor import MissionExecutor
 from autopilot.nav.navigator import Navigator
-from autopilot.nav.types import FlightMode, NavOutput, OffboardTarget
+from autopilot.nav.safety import Health
+from autopilot.nav.types import NavOutput
 from autopilot.params import ParamStore
 from autopilot.rotation import Vec3
+from autopilot.setpoint_script import SetpointSource, feed_script
 
 log = logging.getLogger("autopilot")
 
@@ -59,16 +60,6 @@ _STOPPED = (0.0, 0.0, 0.0, 0.0)
 
 RowSink = Callable[[int, VehicleState, Vec3], None]
 """Receives (time [µs], state, position setpoint [m, ENU]) of every flown control period."""
-
-
-class SetpointSource(Protocol):
-    """Setpoints by time since the first sample (``autopilot --script``, in-process schedules)."""
-
-    def armed(self, t_s: float) -> bool:
-        """Whether the vehicle is to be armed at ``t_s`` [s]."""
-
-    def setpoint(self, t_s: float, timestamp_us: int) -> TrajectorySetpoint | None:
-        """The setpoint in force at ``t_s`` [s] (None: none yet), stamped ``timestamp_us``."""
 
 
 class FlightCore:
@@ -113,6 +104,11 @@ class FlightCore:
         self.executor = MissionExecutor(self.mission_store, params, self.to_local, self.home_amsl)
         self.navigator.attach_mission(self.executor)
         self.battery = SimBattery(params)
+        self.sensors_ok = True  # False from the simulator watchdog's alarm to the next sample
+        self.simulator_lost = False  # lost while armed: latched until disarmed (the failsafe lands)
+        self.loop_overrun = False  # the loop's owner says it overruns (a warning; arming refused)
+        self._last_fix_us: int | None = None  # time of the last 3D GNSS fix [µs]
+        self.events: list[str] = []  # the core's own events, published with the navigator's
         self.row_sink: RowSink | None = None
         self.t0_us: int | None = None  # time of the first sample of the current timeline
         self.sensor_time_us = 0
@@ -158,6 +154,11 @@ class FlightCore:
             self.att_sp = None
             self.t0_us = t_us
             self._truth_origin = self._truth_frame = None
+            self._last_fix_us = None
+            if self.navigator.armed:  # no resuming on a new timeline: arming again is the operator's
+                self.navigator.commander.disarm(t_us, force=True)
+                self.events.append("Disarmed: simulator restarted")
+        self.sensors_ok = True
         if imu is not None:
             self.estimator.propagate_imu(imu)
         # the filters, magnetometer and baro wait until the outputs have gone out (_catch_up)
@@ -170,6 +171,8 @@ class FlightCore:
     def on_gps(self, gps: GpsSample) -> None:
         """A GNSS fix."""
         self.gps = gps
+        if gps.fix_type >= 3:
+            self._last_fix_us = gps.timestamp_us
         self._catch_up()
         self.estimator.on_gps(gps)
 
@@ -179,6 +182,30 @@ class FlightCore:
         so the geodetic position is not converted back (the wire carries no local position)."""
         self.truth = truth
         self._truth_local = local
+
+    def on_simulator_lost(self) -> None:
+        """The wall-clock watchdog found the simulator silent: sensors unhealthy; if armed, the failsafe
+        lands when data returns (in lockstep nothing runs before), on whatever estimate returns."""
+        self.sensors_ok = False
+        if self.navigator.armed and not self.simulator_lost:
+            self.simulator_lost = True
+            self.events.append("Simulator lost: sensors timed out")
+
+    def health(self, now_us: int) -> Health:
+        """What the commander's checks read of this core's inputs at ``now_us`` [µs]."""
+        if not self.navigator.armed:
+            self.simulator_lost = False
+        fix = self._last_fix_us
+        estimate_ok = self.ground_truth or (
+            fix is not None and now_us - fix <= self.params.get("EKF2_NOAID_TOUT")
+        )
+        return Health(
+            sensors_ok=self.sensors_ok,
+            simulator_lost=self.simulator_lost,
+            estimate_ok=estimate_ok,
+            battery_remaining=self.battery.remaining,
+            loop_overrun=self.loop_overrun,
+        )
 
     def _catch_up(self) -> None:
         """The estimator work of the last sensor sample that the outputs did not wait for: the filter
@@ -262,11 +289,19 @@ class FlightCore:
         """The navigator half: modes, commands and the trajectory setpoint (``_nav_out``)."""
         dt = self._dt_s(now_us, self._last_nav_us)
         self._last_nav_us = now_us
-        self._script_input(now_us, state)
+        if self.script is not None:
+            feed_script(self.script, self.navigator, self.t0_us, now_us, state)
         spec = self.att_sp.thrust_acc_enu_m_s2[2] if self.att_sp is not None else 0.0
-        out = self.navigator.update(now_us, state, dt, spec / _G)
+        nav = self.navigator
+        nav.commander.geofence.load(self.mission_store, self.to_local)
+        nav.commander.health = self.health(now_us)
+        out = nav.update(now_us, state, dt, spec / _G)
         self._nav_out = out
         self.battery.update(dt, armed=out.armed)
+        if self.events:
+            events = (*self.events, *out.events)
+            self.events.clear()
+            return events
         return out.events
 
     def _position_law(self, now_us: int, state: VehicleState | None) -> None:
@@ -333,26 +368,6 @@ class FlightCore:
         self.rotor_norm = norm
         self.thrust_norm = 0.0
         return ActuatorOutputs(self.sensor_time_us, norm, idle, self.lockstep)
-
-    def _script_input(self, now_us: int, state: VehicleState | None) -> None:
-        """Feed the scripted setpoints to the navigator as offboard setpoints (arming at the first item)."""
-        if self.script is None or state is None:
-            return
-        t0 = self.t0_us if self.t0_us is not None else now_us
-        t_s = (now_us - t0) / 1e6
-        sp = self.script.setpoint(t_s, now_us)
-        if sp is None or not self.script.armed(t_s):
-            return
-        nav = self.navigator
-        nav.offboard_setpoint(
-            OffboardTarget(
-                now_us, sp.pos_enu_m, sp.vel_enu_m_s, sp.acc_enu_m_s2, sp.yaw_rad, sp.yaw_rate_rad_s
-            )
-        )
-        if nav.mode is not FlightMode.OFFBOARD:
-            nav.set_mode(FlightMode.OFFBOARD, now_us, state)
-        if not nav.armed:
-            nav.commander.arm(now_us, state)
 
     # --- what the rest reads ---------------------------------------------------------------------
 
@@ -427,6 +442,8 @@ class FlightCore:
         self._deferred = None  # the deferred readings belong to the old estimate
         self.estimator.reset()
         self._estimate_ready = False
+        self.battery.reset()
+        self._last_fix_us = None
         self.navigator.reset()  # in place: the MAVLink services hold this navigator
         self.cascade = Cascade(self.vehicle, self.params)
         self.att_sp = None

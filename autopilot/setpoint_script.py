@@ -16,8 +16,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
-from autopilot.messages import TrajectorySetpoint
+from autopilot.messages import TrajectorySetpoint, VehicleState
+from autopilot.nav.navigator import Navigator
+from autopilot.nav.types import FlightMode, OffboardTarget
 
 
 class ScriptError(ValueError):
@@ -90,3 +93,33 @@ class SetpointScript:
         if current is None:
             return None
         return TrajectorySetpoint(timestamp_us, pos_enu_m=current.pos_enu_m, yaw_rad=current.yaw_rad)
+
+
+class SetpointSource(Protocol):
+    """Setpoints by time since the first sample (``autopilot --script``, in-process schedules)."""
+
+    def armed(self, t_s: float) -> bool:
+        """Whether the vehicle is to be armed at ``t_s`` [s]."""
+
+    def setpoint(self, t_s: float, timestamp_us: int) -> TrajectorySetpoint | None:
+        """The setpoint in force at ``t_s`` [s] (None: none yet), stamped ``timestamp_us``."""
+
+
+def feed_script(
+    script: SetpointSource, nav: Navigator, t0_us: int | None, now_us: int, state: VehicleState | None
+) -> None:
+    """Feed the item in force at ``now_us`` [µs] (``t0_us``: the timeline's first sample) to ``nav`` as
+    an offboard setpoint, switching to OFFBOARD and arming at the first item."""
+    if state is None:
+        return
+    t_s = (now_us - (t0_us if t0_us is not None else now_us)) / 1e6
+    sp = script.setpoint(t_s, now_us)
+    if sp is None or not script.armed(t_s):
+        return
+    nav.offboard_setpoint(
+        OffboardTarget(now_us, sp.pos_enu_m, sp.vel_enu_m_s, sp.acc_enu_m_s2, sp.yaw_rad, sp.yaw_rate_rad_s)
+    )
+    if nav.mode is not FlightMode.OFFBOARD:
+        nav.set_mode(FlightMode.OFFBOARD, now_us, state)
+    if not nav.armed:
+        nav.commander.arm(now_us, state)

@@ -60,6 +60,15 @@ def _course_cdeg(vn: float, ve: float) -> int:
     return round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100.0) % 36000
 
 
+def event_severity(text: str) -> int:
+    """STATUSTEXT severity of a flight event: failsafes critical, warnings warnings, the rest info."""
+    if text.startswith(("Failsafe:", "Simulator lost", "Flight terminated", "Disarmed: simulator")):
+        return int(m2.MAV_SEVERITY_CRITICAL)
+    if text.startswith("Warning:"):
+        return int(m2.MAV_SEVERITY_WARNING)
+    return int(m2.MAV_SEVERITY_INFO)
+
+
 def heartbeat(codec: MavlinkCodec, s: TelemetrySnapshot) -> MAVLinkMessage:
     """HEARTBEAT: quadrotor, PX4, custom mode enabled, armed flag, PX4-like auto/guided/stabilize flags."""
     base = m2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | m2.MAV_MODE_FLAG_STABILIZE_ENABLED
@@ -70,6 +79,10 @@ def heartbeat(codec: MavlinkCodec, s: TelemetrySnapshot) -> MAVLinkMessage:
     else:
         base |= m2.MAV_MODE_FLAG_AUTO_ENABLED | m2.MAV_MODE_FLAG_GUIDED_ENABLED
     status = m2.MAV_STATE_ACTIVE if s.armed else m2.MAV_STATE_STANDBY
+    if s.terminated:
+        status = m2.MAV_STATE_FLIGHT_TERMINATION
+    elif s.failsafe or s.sensors_lost:
+        status = m2.MAV_STATE_CRITICAL  # PX4: a failsafe in force, or the sensors gone
     return codec.mav.heartbeat_encode(
         m2.MAV_TYPE_QUADROTOR, m2.MAV_AUTOPILOT_PX4, base, custom_mode(s.mode), status
     )
@@ -79,9 +92,13 @@ def sys_status(codec: MavlinkCodec, s: TelemetrySnapshot) -> MAVLinkMessage:
     """SYS_STATUS: sensors present and healthy, pre-arm check, loop load, battery."""
     present = SENSOR_BITS | m2.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
     health = s.sensors_healthy | m2.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    present |= m2.MAV_SYS_STATUS_PREARM_CHECK  # PX4 always reports the check; healthy = would arm
     if s.prearm_ok:
-        present |= m2.MAV_SYS_STATUS_PREARM_CHECK
         health |= m2.MAV_SYS_STATUS_PREARM_CHECK
+    if s.fence_enabled:  # MAVProxy reads "fence breach" from a present, enabled, unhealthy bit
+        present |= m2.MAV_SYS_STATUS_GEOFENCE
+        if not s.fence_breached:
+            health |= m2.MAV_SYS_STATUS_GEOFENCE
     load = min(1000, round(10.0 * s.loop.late_p99_us / max(1.0, s.loop.period_us) * 100.0))
     return codec.mav.sys_status_encode(
         present, present, health, load, round(s.battery_voltage_v * 1000.0), -1,

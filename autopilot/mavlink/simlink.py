@@ -307,3 +307,4 @@ class SimLink:
                 self._lost = True
                 self.counters.sim_losses += 1
                 log.error("simulator lost: no message for %.0f ms of wall time", silent * 1000.0)
+                self.core.on_simulator_lost()

@@ -18,6 +18,7 @@ from autopilot.core import FlightCore
 from autopilot.geodesy import LocalFrame
 from autopilot.health import LoopHealthReport
 from autopilot.messages import GpsSample, TrajectorySetpoint, VehicleState
+from autopilot.nav.failsafe import Action
 from autopilot.nav.types import FlightMode, Home, LandedState
 
 m2 = mavlink2
@@ -76,6 +77,11 @@ class TelemetrySnapshot:
         battery_remaining: remaining charge in [0, 1].
         loop: health of the attitude loop.
         pos_std_m: horizontal position standard deviation of the estimate [m].
+        failsafe: a failsafe action (Hold or worse) is in force.
+        sensors_lost: the simulator's data stopped (the wall-clock watchdog).
+        terminated: flight termination is in force.
+        fence_enabled: a geofence is configured (zones or a distance limit).
+        fence_breached: the position is outside the geofence.
     """
 
     time_boot_us: int
@@ -97,6 +103,11 @@ class TelemetrySnapshot:
     battery_remaining: float
     loop: LoopHealthReport
     pos_std_m: float = 0.0
+    failsafe: bool = False
+    sensors_lost: bool = False
+    terminated: bool = False
+    fence_enabled: bool = False
+    fence_breached: bool = False
 
 
 def snapshot_of(
@@ -107,6 +118,12 @@ def snapshot_of(
     nav = core.navigator
     state = core.state()
     att_sp = core.att_sp
+    c = nav.commander
+    healthy = core.health(now_us)
+    sensors = SENSOR_BITS if (state is not None and sim_healthy and healthy.sensors_ok) else 0
+    if not healthy.estimate_ok:
+        sensors &= ~mavlink2.MAV_SYS_STATUS_SENSOR_GPS
+    params = core.params
     return TelemetrySnapshot(
         time_boot_us=core.time_boot_us(now_us),
         state=state,
@@ -121,9 +138,16 @@ def snapshot_of(
         setpoint=core.last_sp if nav.armed else None,
         attitude_q_enu_flu_d=att_sp.q_enu_flu_d if att_sp is not None and nav.armed else None,
         thrust_norm=core.thrust_norm,
-        sensors_healthy=SENSOR_BITS if (state is not None and sim_healthy) else 0,
-        prearm_ok=state is not None and sim_healthy and not nav.armed,
+        sensors_healthy=sensors,
+        prearm_ok=sim_healthy and not nav.armed and c.prearm_check(now_us, state) is None,
         battery_voltage_v=core.battery.voltage_v,
         battery_remaining=core.battery.remaining,
         loop=loop,
+        failsafe=c.decision.action > Action.WARN,
+        sensors_lost=not healthy.sensors_ok,
+        terminated=c.terminated,
+        fence_enabled=bool(c.geofence.zones)
+        or params.get("GF_MAX_HOR_DIST") > 0.0
+        or params.get("GF_MAX_VER_DIST") > 0.0,
+        fence_breached=c.fence_breach is not None,
     )

@@ -128,6 +128,10 @@ class VehicleService:
         ``now_us`` is wall-clock link time (de-duplication); the navigator gets the autopilot clock.
         """
         kind = msg.get_type()
+        if kind == "HEARTBEAT":
+            if msg.type == m2.MAV_TYPE_GCS:  # only a ground station keeps the data link alive (PX4)
+                self.nav.commander.on_gcs_heartbeat(self._clock_us())
+            return []
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
             if msg.target_system not in (0, self.system_id) or msg.target_component not in (
                 0,

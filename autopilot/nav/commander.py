@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Callable
 from typing import Protocol
 
 from autopilot.messages import VehicleState
@@ -96,6 +97,11 @@ class Commander:
         self.geofence = Geofence()
         self.health: Health = HEALTHY  # the flight core's, set before each update
         self.gcs_last_us: int | None = None  # last ground-station HEARTBEAT (None: never one)
+        # the clock of the ground link [µs] (None: the periods' own time): a ground station lives on
+        # wall time, so in lockstep faster than real time its 1 Hz HEARTBEATs would be many simulated
+        # seconds apart (ArduPilot's "spurious GCS failsafe at high speed-up"); the process gives its
+        # wall clock, as the simulator watchdog uses wall time
+        self.link_clock: Callable[[], int] | None = None
         self.terminated = False
         self.fence_breach: str | None = None
 
@@ -105,9 +111,9 @@ class Commander:
 
     def reset(self) -> None:
         """Back to the state after construction (PREFLIGHT_REBOOT); the listener stays bound."""
-        listener = self._listener
+        listener, link_clock = self._listener, self.link_clock
         self.__init__(self._params, self._events)  # type: ignore[misc]
-        self._listener = listener
+        self._listener, self.link_clock = listener, link_clock
 
     @property
     def in_air(self) -> bool:
@@ -127,16 +133,7 @@ class Commander:
         if state is None and not force:
             return Outcome(Result.TEMPORARILY_REJECTED, "Arming denied: no position estimate yet")
         if not force:
-            if state is not None and self.home is None:
-                self.update_home(state)
-            if state is not None:
-                self.fence_breach = self._fence(state)
-            check = arming_refusal(
-                self._params,
-                self.conditions(now_us),
-                has_state=state is not None,
-                has_home=self.home is not None,
-            )
+            check = self.prearm_check(now_us, state)
             if check is not None:
                 return Outcome(Result.TEMPORARILY_REJECTED, check)
         elif self.terminated:
@@ -166,6 +163,15 @@ class Commander:
         self._disarm("Disarmed" if not self.in_air else "Killed in the air")
         return ACCEPTED
 
+    def prearm_check(self, now_us: int, state: VehicleState | None) -> str | None:
+        """The first failed pre-arm check at ``now_us`` [µs] (STATUSTEXT wording), or None."""
+        if state is not None:
+            self.update_home(state)
+            self.fence_breach = self._fence(state)
+        return arming_refusal(
+            self._params, self.conditions(now_us), has_state=state is not None, has_home=self.home is not None
+        )
+
     def terminate(self) -> None:
         """Flight termination: motors off at once, and no arming again until a reboot."""
         self.terminated = True
@@ -173,13 +179,16 @@ class Commander:
             self._disarm("Flight terminated")
 
     def on_gcs_heartbeat(self, now_us: int) -> None:
-        """A ground station's HEARTBEAT at ``now_us`` [µs] (keeps the data link alive)."""
-        self.gcs_last_us = now_us
+        """A ground station's HEARTBEAT at ``now_us`` [µs, :attr:`link_clock`'s time when set]."""
+        self.gcs_last_us = self.link_clock() if self.link_clock is not None else now_us
 
     def gcs_lost(self, now_us: int) -> bool:
-        """A ground station was seen and has been silent for ``COM_DL_LOSS_T``."""
+        """A ground station was seen and has been silent for ``COM_DL_LOSS_T`` (on the link's clock)."""
         last = self.gcs_last_us
-        return last is not None and now_us - last > self._params.get("COM_DL_LOSS_T") * 1e6
+        if last is None:
+            return False
+        now = self.link_clock() if self.link_clock is not None else now_us
+        return now - last > self._params.get("COM_DL_LOSS_T") * 1e6
 
     def conditions(self, now_us: int) -> Conditions:
         """This period's failsafe conditions (the fence as last checked)."""

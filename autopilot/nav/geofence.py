@@ -20,7 +20,8 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from autopilot.nav.mission_model import Command, MissionItem
+from autopilot.nav.mission import MissionStore
+from autopilot.nav.mission_model import Command, MissionItem, MissionType
 from autopilot.rotation import Vec3
 
 ToLocal = Callable[[float, float, float], Vec3 | None]
@@ -98,12 +99,13 @@ class Geofence:
         self.zones: tuple[Zone, ...] = ()
         self._loaded: tuple[int, bool] | None = None  # (plan generation, origin known) loaded
 
-    def load(self, generation: int, items: Sequence[MissionItem], to_local: ToLocal) -> None:
-        """Take the fence plan ``items`` of ``generation`` (a no-op when that plan is loaded already)."""
+    def load(self, store: MissionStore, to_local: ToLocal) -> None:
+        """Take the fence plan of ``store`` (a no-op when that plan is loaded already)."""
+        generation = store.generation(MissionType.FENCE)
         key = (generation, True)
         if self._loaded == key:
             return
-        zones = zones_of(items, to_local)
+        zones = zones_of(store.items(MissionType.FENCE), to_local)
         self.zones = zones or ()
         self._loaded = key if zones is not None else (generation, False)
 

@@ -195,7 +195,8 @@ def test_fence_polygon_from_the_mission_protocol_and_radius_zero_circle_ignored(
         )
     )
     c = flight.nav.commander
-    c.geofence.load(1, items, flight.frame.geodetic_to_enu)
+    flight.store.replace(MissionType.FENCE, items)
+    c.geofence.load(flight.store, flight.frame.geodetic_to_enu)
     assert len(c.geofence.zones) == 1
     assert c.geofence.breach((0.0, 0.0, 0.0), None, 0.0, 0.0) is None
     assert c.geofence.breach((25.0, 0.0, 0.0), None, 0.0, 0.0) == "outside the fence"
