@@ -32,6 +32,7 @@ from autopilot.core import FlightCore
 from autopilot.flight_log import FlightLog
 from autopilot.health import LoopHealth
 from autopilot.mavlink.codec import MavlinkCodec
+from autopilot.mavlink.commands.failure import attach_failures
 from autopilot.mavlink.encoders import event_severity
 from autopilot.mavlink.ground import GroundInterface, wall_us
 from autopilot.mavlink.link import LinkConfig
@@ -134,6 +135,7 @@ class FlightController:
             flight_log=self.flight_log,
             sim_timeout_s=config.sim_timeout_s,
         )
+        self.sim.on_lost = lambda: self._publish(("Simulator lost: sensors timed out",))
         self.exit_reason = ""
         self._stop = asyncio.Event()
         self._loop_report = self.health.report()
@@ -168,6 +170,7 @@ class FlightController:
                 ),
                 shared_services=(self.params_service, self.mission_service),
             )
+            attach_failures(self.ground, self.sim.inject_failure, self.core.battery)
 
     # --- what the ground links read --------------------------------------------------------------
 

@@ -24,11 +24,12 @@ class SimBattery:
         params: the parameter table (``SIM_BAT_DRAIN``, ``SIM_BAT_MIN_PCT``, read at every update).
     """
 
-    __slots__ = ("_params", "used")
+    __slots__ = ("_params", "failed", "used")
 
     def __init__(self, params: ParamStore) -> None:
         self._params = params
         self.used = 0.0  # charge used, in [0, 1]
+        self.failed = False  # an injected battery failure: the pack reads empty
 
     def update(self, dt_s: float, *, armed: bool) -> None:
         """``dt_s`` [s] more of flight software time, armed or not."""
@@ -40,13 +41,14 @@ class SimBattery:
     def reset(self) -> None:
         """A full pack (reboot)."""
         self.used = 0.0
+        self.failed = False
 
     @property
     def remaining(self) -> float:
-        """Remaining charge in [0, 1]."""
-        return 1.0 - self.used
+        """Remaining charge in [0, 1] (0 while a battery failure is injected)."""
+        return 0.0 if self.failed else 1.0 - self.used
 
     @property
     def voltage_v(self) -> float:
         """Pack voltage [V]."""
-        return FULL_V - (FULL_V - EMPTY_V) * self.used
+        return FULL_V - (FULL_V - EMPTY_V) * (1.0 - self.remaining)

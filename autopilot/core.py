@@ -187,9 +187,7 @@ class FlightCore:
         """The wall-clock watchdog found the simulator silent: sensors unhealthy; if armed, the failsafe
         lands when data returns (in lockstep nothing runs before), on whatever estimate returns."""
         self.sensors_ok = False
-        if self.navigator.armed and not self.simulator_lost:
-            self.simulator_lost = True
-            self.events.append("Simulator lost: sensors timed out")
+        self.simulator_lost = self.navigator.armed
 
     def health(self, now_us: int) -> Health:
         """What the commander's checks read of this core's inputs at ``now_us`` [µs]."""

@@ -296,6 +296,15 @@ PARAMS: tuple[ParamDef, ...] = (
     _f("GF_MAX_HOR_DIST", 0.0, 0.0, 10000.0, "m", _FS, "Largest horizontal distance from home (0: off)."),
     _f("GF_MAX_VER_DIST", 0.0, 0.0, 10000.0, "m", _FS, "Largest height above home (0: off)."),
     # --- system ---------------------------------------------------------------------------------------
+    _i(
+        "SYS_FAILURE_EN",
+        0,
+        0,
+        1,
+        "",
+        _SYS,
+        "1: MAV_CMD_INJECT_FAILURE is accepted (PX4's failure injection).",
+    ),
     _i("MAV_SYS_ID", 1, 1, 250, "", _SYS, "MAVLink system id (instance N uses 1+N unless set)."),
     _i("SYS_AUTOSTART", 4001, 0, 9999999, "", _SYS, "Airframe id, as PX4 numbers them (4001: generic quad)."),
     # --- loop rates -----------------------------------------------------------------------------------

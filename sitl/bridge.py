@@ -53,6 +53,7 @@ from autopilot.mavlink.hil import (
 from autopilot.mavlink.link import LinkBindError
 from autopilot.messages import ActuatorOutputs
 from sitl.dynamics import FloatArray, Plant, PlantState, plant_array
+from sitl.faults import Fault, Faults
 from sitl.sensors import Home, SensorNoise, SensorSuite
 from sitl.truth import TruthLog, ground_truth
 
@@ -61,6 +62,8 @@ log = logging.getLogger("sitl.plant")
 PLANT_SYSTEM_ID = 1
 PLANT_COMPONENT_ID = 200  # what Gazebo-classic uses for the simulator
 _ACTUATORS_ID = HIL_ACTUATOR_CONTROLS.msgid
+_INJECT = mavlink2.MAV_CMD_INJECT_FAILURE
+_COMMANDS = frozenset({mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, _INJECT})
 
 
 @dataclass(frozen=True, slots=True)
@@ -80,6 +83,7 @@ class PlantConfig:
         duration_s: simulated seconds to run, then exit (None: until stopped).
         truth_log: CSV file for the ground-truth trajectory (None: no log).
         summary_json: JSON file for the run's counters at exit (None: none).
+        faults: failures scheduled in simulated time (``--fault``, :mod:`sitl.faults`).
         busy_poll_us: in lockstep, poll the socket for the controller's answer for up to this long
             [µs] before sleeping in the event loop (0: never). A sleeping process on another core is
             woken by an inter-processor interrupt, tens of µs on a virtual machine; a polling one
@@ -99,6 +103,7 @@ class PlantConfig:
     truth_log: Path | None = None
     summary_json: Path | None = None
     busy_poll_us: int = 0
+    faults: tuple[Fault, ...] = ()
 
 
 @dataclass(slots=True)
@@ -148,6 +153,7 @@ class PlantServer:
         self._link = _Link()
         self._peer_known = asyncio.Event()
         self.truth_log = TruthLog()
+        self.faults = Faults(config.faults, config.seed)
         self._stopping = False
         self.bound_port: int | None = None
         self._sock: socket.socket | None = None
@@ -178,19 +184,15 @@ class PlantServer:
                 self._on_actuators(HIL_ACTUATOR_CONTROLS.values_of(msg), addr)
             elif kind == "HEARTBEAT":
                 self._set_peer(addr)
-            elif kind == "COMMAND_LONG" and msg.command == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL:
-                # PX4 asks for HIL_STATE_QUATERNION; it is sent every step anyway
-                self._send(
-                    self.codec.mav.command_ack_encode(
-                        msg.command,
-                        mavlink2.MAV_RESULT_ACCEPTED,
-                        0,
-                        0,
-                        msg.get_srcSystem(),
-                        msg.get_srcComponent(),
-                    ),
-                    addr,
+            elif kind == "COMMAND_LONG" and msg.command in _COMMANDS:
+                # PX4 asks for HIL_STATE_QUATERNION (sent every step anyway); the autopilot forwards
+                # MAV_CMD_INJECT_FAILURE of the units the plant models
+                ok = msg.command != _INJECT or self.faults.inject(
+                    round(msg.param1), round(msg.param2), round(msg.param3), self.state.time_us
                 )
+                result = mavlink2.MAV_RESULT_ACCEPTED if ok else mavlink2.MAV_RESULT_UNSUPPORTED
+                ack = self.codec.mav.command_ack_encode(msg.command, result, 0, 0, msg.get_srcSystem(), 1)
+                self._send(ack, addr)
 
     def _set_peer(self, addr: tuple[str, int]) -> None:
         if self._link.peer != addr:
@@ -238,13 +240,16 @@ class PlantServer:
         target, transport = self._link.peer, self._link.transport
         if target is None or transport is None:
             return None
-        sensors, codec = self.sensors, self.codec
+        sensors, codec, faults = self.sensors, self.codec, self.faults
         state = gps = None
         if sensors.gps_schedule(time_us):
             state = self.plant.state_of(y, time_us)
             gps = sensors.gps_fix(state)
-        values = sensors.sample_array(y, time_us)
-        sensor = codec.pack(HIL_SENSOR, hil_sensor_values_flu(time_us, values))
+        wire = hil_sensor_values_flu(time_us, sensors.sample_array(y, time_us))
+        if faults.any:
+            wire = faults.sensor(wire, time_us)
+            gps = faults.gps(gps, time_us) if gps is not None else None
+        sensor = codec.pack(HIL_SENSOR, wire)
         if gps is not None:
             transport.sendto(pack_hil_gps(codec, gps) + sensor, target)
         else:
@@ -278,7 +283,8 @@ class PlantServer:
             return (0.0, 0.0, 0.0, 0.0)
         w_max = self.config.vehicle.rotor_speed_max_rad_s
         n = out.rotor_norm
-        return (n[0] * w_max, n[1] * w_max, n[2] * w_max, n[3] * w_max)
+        speeds = (n[0] * w_max, n[1] * w_max, n[2] * w_max, n[3] * w_max)
+        return self.faults.motors(speeds, self.state.time_us) if self.faults.any else speeds
 
     async def serve(self, ready: asyncio.Event | None = None) -> None:
         """Bind, wait for a controller, then step until ``duration_s`` or :meth:`stop`."""
@@ -371,6 +377,7 @@ class PlantServer:
             elif not controller_present and link.last_actuator is not None:
                 controller_present = True  # it answered again: back to lockstep
                 pace_origin_wall_us, pace_origin_sim_us = wall.now_us(), state.time_us
+            self.faults.update(state.time_us)
             y, t_us = self.plant.advance_array(state, self._rotor_command(), step_s)
             self.counters.steps += 1
             # pacing: real time while no lockstep controller is present, F × real time when asked
@@ -408,6 +415,9 @@ class PlantServer:
                 "bad_datagrams": stats.bad_datagrams,
                 "bad_frames": stats.bad_frames,
                 "final_pos_enu_m": list(self.state.pos_enu_m),
+                "faults": [
+                    [f.unit.name, f.kind.name, f.instance, f.at_us / 1e6] for f in self.faults.injected
+                ],
                 "run_cpu_s": self._run_cpu_wall_s[0],
                 "run_wall_s": self._run_cpu_wall_s[1],
             }

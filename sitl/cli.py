@@ -19,6 +19,7 @@ from sitl import placement
 from sitl.bridge import PlantConfig, run_plant
 from sitl.demo import add_arguments as add_demo_arguments
 from sitl.demo import run_demo
+from sitl.faults import Fault, FaultError, parse_fault
 from sitl.runner import HOME_HELP, ChildStartError, start_pair
 from sitl.sensors import DEFAULT_HOME, Home, SensorNoise
 
@@ -54,6 +55,13 @@ def _add_common(ap: argparse.ArgumentParser) -> None:
     )
     ap.add_argument("--no-noise", action="store_true", help="ideal sensors")
     ap.add_argument("--duration", type=float, help="simulated seconds, then exit")
+    ap.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="KIND@T",
+        help="a failure at T simulated seconds, e.g. gps_off@30, motor2_off@12, baro_ok@60 (repeatable)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -118,6 +126,7 @@ def plant_config(args: argparse.Namespace) -> PlantConfig:
         raise CliError("--port out of range")
     noise = SensorNoise.ideal() if args.no_noise else SensorNoise()
     return PlantConfig(
+        faults=_faults(args.fault),
         vehicle=vehicle,
         home=_home(args.home),
         noise=noise,
@@ -132,11 +141,19 @@ def plant_config(args: argparse.Namespace) -> PlantConfig:
     )
 
 
+def _faults(texts: list[str]) -> tuple[Fault, ...]:
+    try:
+        return tuple(parse_fault(t) for t in texts)
+    except FaultError as exc:
+        raise CliError(str(exc)) from None
+
+
 async def _run_both(args: argparse.Namespace) -> int:
     """Start plant then autopilot as child processes; stop both on Ctrl-C/SIGTERM or at the end."""
     log_dir: Path = args.log_dir or Path("logs") / f"run-{os.getpid()}"
     lockstep = args.speed_factor == 0.0
     home = resolve_home_arg(args.home)  # checked here, before any child starts
+    _faults(args.fault)
     try:
         where = placement.place_pair(args.cpu, lockstep=lockstep, busy_poll=args.busy_poll)
     except ValueError as exc:
@@ -159,6 +176,7 @@ async def _run_both(args: argparse.Namespace) -> int:
         duration_s=args.duration,
         autopilot_args=tuple(args.autopilot_arg),
         ephemeral_links=False,
+        faults=tuple(args.fault),
     )
     print(f"plant: {pair.plant_endpoint}   logs: {log_dir}", flush=True)
     print(f"autopilot: GCS link 127.0.0.1:{pair.gcs_port}, API link 127.0.0.1:{pair.api_port}", flush=True)

@@ -115,12 +115,14 @@ async def start_pair(
     ephemeral_links: bool = True,
     cpu: int | None = None,
     busy_poll: tuple[int, int, int] | None = None,
+    faults: tuple[str, ...] = (),
 ) -> ProcessPair:
     """Start the plant on a free port, then the autopilot against it; return once both are up.
 
     ``cpu``: pin both processes to this CPU (what a lockstep pair wants, see :mod:`sitl.placement`).
     ``busy_poll``: (plant CPU, autopilot CPU, µs) — one CPU each, both polling their sockets that long.
     ``home``: the plant's home and the autopilot's origin (None: the children's defaults).
+    ``faults``: the plant's ``--fault`` failures (``KIND@T``, :func:`sitl.faults.parse_fault`).
 
     Raises:
         ChildStartError: a child exited before it was up (the message has its last line of output).
@@ -158,6 +160,7 @@ async def start_pair(
     ]
     if no_noise:
         plant_cmd.append("--no-noise")
+    plant_cmd.extend(f"--fault={fault}" for fault in faults)
     if duration_s:
         plant_cmd += ["--duration", str(duration_s + 1.0)]  # the plant outlives the controller's duration
     plant = await asyncio.create_subprocess_exec(

@@ -64,6 +64,16 @@ class GroundInterface:
         """The vehicle service of link ``name``."""
         return self._vehicle[name]
 
+    @property
+    def vehicle_services(self) -> tuple[VehicleService, ...]:
+        """The vehicle service of every link."""
+        return tuple(self._vehicle.values())
+
+    def mute(self, muted: bool) -> None:
+        """Stop (or resume) everything going out on every link (an injected MAVLink-signal failure)."""
+        for link in self._links:
+            link.muted = muted
+
     async def open(self) -> None:
         """Bind every link."""
         for link in self._links:

@@ -100,6 +100,7 @@ class MavlinkUdpLink:
         self._tlog = TlogWriter(config.tlog) if config.tlog is not None else None
         self.local_address: Address | None = None
         self.messages_sent = 0
+        self.muted = False  # injected MAVLink-signal failure: nothing goes out
 
     @property
     def peers(self) -> tuple[Address, ...]:
@@ -154,7 +155,7 @@ class MavlinkUdpLink:
     def send(self, msg: MAVLinkMessage, to: Address | None = None) -> None:
         """Send to one peer, or (``to`` None) to every peer heard from and every output."""
         transport = self._transport
-        if transport is None:
+        if transport is None or self.muted:
             return
         frame = self.codec.encode(msg)
         if self._tlog is not None:

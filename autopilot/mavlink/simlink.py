@@ -29,6 +29,7 @@ import contextlib
 import logging
 import socket
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
@@ -112,6 +113,7 @@ class SimLink:
         self.ground_truth = ground_truth
         self.flight_log = flight_log
         self.sim_timeout_s = sim_timeout_s
+        self.on_lost: Callable[[], None] | None = None  # told when the watchdog finds the simulator lost
         self.counters = SimLinkCounters()
         self.first_sensor = asyncio.Event()
         self.local_port: int | None = None
@@ -259,6 +261,14 @@ class SimLink:
         if self._transport is not None:
             self._transport.sendto(self.codec.encode(msg), self.sim_addr)
 
+    def inject_failure(self, unit: int, kind: int, instance: int) -> None:
+        """Forward MAV_CMD_INJECT_FAILURE to the simulator (the plant applies sensor and motor failures)."""
+        self._send(
+            self.codec.mav.command_long_encode(
+                0, 0, mavlink2.MAV_CMD_INJECT_FAILURE, 0, unit, kind, instance, 0, 0, 0, 0
+            )
+        )
+
     # --- life ------------------------------------------------------------------------------------
 
     @property
@@ -308,3 +318,5 @@ class SimLink:
                 self.counters.sim_losses += 1
                 log.error("simulator lost: no message for %.0f ms of wall time", silent * 1000.0)
                 self.core.on_simulator_lost()
+                if self.on_lost is not None:
+                    self.on_lost()

@@ -63,6 +63,10 @@ class _LongAction:
     next_us: int = 0
 
 
+def _ignore(_flag: bool) -> None:
+    """What a failure hook does until the process attaches the real one."""
+
+
 def _bits(values: tuple[float, ...]) -> bytes:
     return struct.pack(f"<{len(values)}f", *values)
 
@@ -113,6 +117,10 @@ class VehicleService:
         self._last_key: dict[tuple[int, int], bytes] = {}
         self._long: dict[tuple[int, int], _LongAction] = {}
         self.commands_handled = 0
+        # MAV_CMD_INJECT_FAILURE's reach (:mod:`~autopilot.mavlink.commands.failure`), set by the process
+        self.inject_failure: Callable[[int, int, int], None] | None = None  # to the simulator
+        self.battery_failed: Callable[[bool], None] = _ignore
+        self.mute: Callable[[bool], None] = _ignore
 
     def statustext(
         self, text: str, severity: int = m2.MAV_SEVERITY_INFO, to: Address | None = None

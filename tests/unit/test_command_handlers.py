@@ -260,6 +260,10 @@ def test_flight_termination_stops_the_motors_in_the_air(flying: VehicleBench) ->
     flying.periods(7)  # (the last attitude setpoint flies on until the position loop runs: see below)
     assert flying.core.rotor_norm == (0.0, 0.0, 0.0, 0.0)
     answer(flying.long(TERMINATE, 1.0), TERMINATE, DENIED, "Flight termination denied: not armed")
+    # termination never clears (PX4): no arming until a reboot
+    answer(flying.long(ARM, 1), ARM, TEMP, "Arming denied: flight terminated, reboot first")
+    answer(flying.long(REBOOT, 1), REBOOT, ACCEPTED, "Rebooting")
+    assert not flying.nav.commander.terminated
 
 
 @pytest.mark.xfail(
@@ -385,10 +389,79 @@ def test_get_home_position(bench: VehicleBench) -> None:
     assert (home.x, home.y, home.z) == pytest.approx((4.0, 3.0, 0.0))  # NED
 
 
+# --- failure injection -------------------------------------------------------------------------------------
+
+INJECT = m2.MAV_CMD_INJECT_FAILURE
+GPS, BATTERY, SIGNAL = (
+    m2.FAILURE_UNIT_SENSOR_GPS,
+    m2.FAILURE_UNIT_SYSTEM_BATTERY,
+    m2.FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL,
+)
+OK, OFF, SLOW = m2.FAILURE_TYPE_OK, m2.FAILURE_TYPE_OFF, m2.FAILURE_TYPE_SLOW
+
+
+def test_inject_failure_is_refused_unless_enabled(bench: VehicleBench) -> None:
+    answer(
+        bench.long(INJECT, GPS, OFF, 0), INJECT, DENIED, "Failure injection disabled: set SYS_FAILURE_EN to 1"
+    )
+
+
+def test_inject_failure_forwards_sensor_and_motor_failures_to_the_simulator() -> None:
+    bench = VehicleBench({"SYS_FAILURE_EN": 1})
+    forwarded: list[tuple[int, int, int]] = []
+    answer(
+        bench.long(INJECT, GPS, OFF, 0), INJECT, m2.MAV_RESULT_FAILED, "Failure injection: no simulator link"
+    )
+    bench.service.inject_failure = lambda u, k, i: forwarded.append((u, k, i))
+    answer(bench.long(INJECT, GPS, OFF, 0), INJECT, ACCEPTED, "Failure injected: sensor_gps off")
+    answer(
+        bench.long(INJECT, m2.FAILURE_UNIT_SYSTEM_MOTOR, OFF, 2),
+        INJECT,
+        ACCEPTED,
+        "Failure injected: system_motor2 off",
+    )
+    assert forwarded == [(GPS, OFF, 0), (m2.FAILURE_UNIT_SYSTEM_MOTOR, OFF, 2)]
+    answer(
+        bench.long(INJECT, m2.FAILURE_UNIT_SYSTEM_MOTOR, OFF, 5),
+        INJECT,
+        DENIED,
+        "Failure injection: motor instance 5 (0 all, 1-4)",
+    )
+    answer(
+        bench.long(INJECT, GPS, SLOW, 0),
+        INJECT,
+        UNSUPPORTED,
+        f"Failure injection: unit {GPS} type {SLOW} not supported",
+    )
+    answer(
+        bench.long(INJECT, NAN, OFF, 0),
+        INJECT,
+        DENIED,
+        "Failure injection: unit, type and instance must be numbers",
+    )
+    assert len(forwarded) == 2
+
+
+def test_inject_battery_and_mavlink_signal_failures_act_in_the_autopilot() -> None:
+    bench = VehicleBench({"SYS_FAILURE_EN": 1})
+    battery = bench.core.battery
+    bench.service.battery_failed = lambda failed: setattr(battery, "failed", failed)
+    muted: list[bool] = []
+    bench.service.mute = muted.append
+    answer(bench.long(INJECT, BATTERY, OFF, 0), INJECT, ACCEPTED, "Failure injected: system_battery off")
+    assert battery.remaining == 0.0
+    answer(bench.long(INJECT, BATTERY, OK, 0), INJECT, ACCEPTED, "Failure injected: system_battery ok")
+    assert battery.remaining == 1.0
+    answer(
+        bench.long(INJECT, SIGNAL, OFF, 0), INJECT, ACCEPTED, "Failure injected: system_mavlink_signal off"
+    )
+    assert muted == [True]
+
+
 def test_every_command_of_the_table_is_covered_here() -> None:
     """A command added to the table needs its accepted and refused cases in this file."""
     covered = {ARM, SET_MODE, TAKEOFF, LAND, RTL, REPOSITION, SPEED, SET_HOME, TERMINATE, REBOOT,
-               MISSION_START, CAPS, PROTOCOL, INTERVAL, REQUEST, GET_HOME}  # fmt: skip
+               MISSION_START, CAPS, PROTOCOL, INTERVAL, REQUEST, GET_HOME, INJECT}  # fmt: skip
     assert set(COMMANDS) == covered
 
 

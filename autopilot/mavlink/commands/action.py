@@ -139,11 +139,13 @@ def set_home(v: VehicleService, req: CommandRequest) -> list[Outgoing]:
 
 
 def flight_termination(v: VehicleService, req: CommandRequest) -> list[Outgoing]:
-    """MAV_CMD_DO_FLIGHTTERMINATION: param1 ≥ 0.5 stops the motors at once (a forced disarm)."""
+    """MAV_CMD_DO_FLIGHTTERMINATION: param1 ≥ 0.5 stops the motors at once; arming stays refused until
+    a reboot (PX4's termination never clears)."""
     if req.params[0] >= 0.5:
         if not v.nav.armed:
             return req.refuse("Flight termination denied: not armed")
-        return req.outcome(v.nav.commander.disarm(req.now_us, force=True))
+        v.nav.commander.terminate()
+        return [req.ack(m2.MAV_RESULT_ACCEPTED)]
     return [req.ack(m2.MAV_RESULT_ACCEPTED)]
 
 

@@ -1,0 +1,319 @@
+"""Failsafes end to end: the real plant and autopilot in lockstep, a raw-MAVLink ground station.
+
+Each test flies a fresh vehicle (``safety-and-security.md`` §6 D and E): the ground station arms and
+takes off with COMMAND_LONGs, then breaks something (stops its HEARTBEATs, drains the battery, leaves
+the fence, kills the plant) and watches what the vehicle says and does: STATUSTEXT, HEARTBEAT mode and
+system status, SYS_STATUS bits, and the plant's truth log for where it went. Simulated durations are
+read from ``time_boot_ms`` of the vehicle's own messages (streams raised to the vehicle's tick), wall
+durations from the test's monotonic clock. While a test waits, the ground station sends its 1 Hz
+HEARTBEAT as a real one does, unless the test is the link-loss one.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+from pymavlink.dialects.v20 import common as m2
+
+from autopilot.mavlink.codec import MAVLinkMessage
+from sitl.supervisor import Child
+from tests.sitl.gcs import ACCEPTED, NAN, TEMPORARILY_REJECTED, Gcs, Reply
+from tests.sitl.procs import read_csv, start_autopilot, start_plant, stop_pair, wall_client_params
+
+pytestmark = pytest.mark.sitl
+
+LOITER, RTL, LAND = (4 << 16) | (3 << 24), (4 << 16) | (5 << 24), (4 << 16) | (6 << 24)
+_MODE_NAMES = {LOITER: "AUTO.LOITER", RTL: "AUTO.RTL", LAND: "AUTO.LAND"}
+
+
+@dataclass
+class Vehicle:
+    plant: Child
+    autopilot: Child
+    gcs: Gcs
+    out_dir: Path
+    texts: list[tuple[float, int, str]]  # (wall s, time_boot_ms of the latest message, text)
+    boot_ms: int = 0  # time_boot_ms of the latest message seen
+    heartbeats: bool = True  # the GCS sends its 1 Hz HEARTBEAT while waiting
+    _last_hb_s: float = 0.0
+
+    def hello(self) -> None:
+        self.gcs.send(self.gcs.mav.heartbeat_encode(m2.MAV_TYPE_GCS, m2.MAV_AUTOPILOT_INVALID, 0, 0, 0))
+        self._last_hb_s = time.monotonic()
+
+    def watch(self, done: Callable[[MAVLinkMessage], bool], timeout_s: float, what: str) -> MAVLinkMessage:
+        """Read the vehicle's messages until ``done`` holds for one (wall ``timeout_s``), keeping the
+        STATUSTEXTs and the simulated clock, and sending HEARTBEATs when :attr:`heartbeats`."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if self.heartbeats and time.monotonic() - self._last_hb_s >= 1.0:
+                self.hello()
+            for msg in self.gcs.messages(min(0.2, max(0.0, deadline - time.monotonic()))):
+                boot = getattr(msg, "time_boot_ms", None)
+                if isinstance(boot, int):
+                    self.boot_ms = max(self.boot_ms, boot)
+                if msg.get_type() == "STATUSTEXT":
+                    self.texts.append((time.monotonic(), self.boot_ms, msg.text))
+                if done(msg):
+                    return msg
+                if self.heartbeats and time.monotonic() - self._last_hb_s >= 1.0:
+                    break
+        raise AssertionError(f"no {what} within {timeout_s} s; STATUSTEXTs: {[t for _, _, t in self.texts]}")
+
+    def text(self, prefix: str, timeout_s: float = 30.0) -> tuple[float, int, str]:
+        """The first STATUSTEXT starting with ``prefix`` (seen already, or within ``timeout_s``)."""
+        for seen in self.texts:
+            if seen[2].startswith(prefix):
+                return seen
+        self.watch(lambda m: m.get_type() == "STATUSTEXT" and m.text.startswith(prefix), timeout_s, prefix)
+        return self.texts[-1]
+
+    def mode(self, custom_mode: int, timeout_s: float = 30.0) -> MAVLinkMessage:
+        return self.watch(
+            lambda m: (
+                m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1 and m.custom_mode == custom_mode
+            ),
+            timeout_s,
+            f"HEARTBEAT in {_MODE_NAMES.get(custom_mode, custom_mode)}",
+        )
+
+    def disarmed(self, timeout_s: float = 60.0) -> MAVLinkMessage:
+        return self.watch(
+            lambda m: m.get_type() == "HEARTBEAT" and not m.base_mode & m2.MAV_MODE_FLAG_SAFETY_ARMED,
+            timeout_s,
+            "disarmed HEARTBEAT",
+        )
+
+    def command(self, command: int, *params: float) -> Reply:
+        return self.gcs.command(command, *params)
+
+    def take_off(self, alt_m: float = 10.0) -> None:
+        arm = self.command(m2.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        assert arm.result == ACCEPTED, arm.describe()
+        takeoff = self.command(m2.MAV_CMD_NAV_TAKEOFF, NAN, NAN, NAN, NAN, NAN, NAN, NAN)
+        assert takeoff.result in (ACCEPTED, m2.MAV_RESULT_IN_PROGRESS), takeoff.describe()
+        self.watch(
+            lambda m: m.get_type() == "GLOBAL_POSITION_INT" and m.relative_alt > (alt_m - 0.3) * 1000,
+            30.0,
+            f"{alt_m} m up",
+        )
+        self.mode(LOITER)
+
+    def go(self, east_m: float, north_m: float, up_m: float) -> None:
+        """DO_REPOSITION to a point of the local frame (from the vehicle's home at the plant origin)."""
+        home = self.watch(lambda m: m.get_type() == "HOME_POSITION", 10.0, "HOME_POSITION")
+        lat0, lon0 = home.latitude / 1e7, home.longitude / 1e7
+        lat = lat0 + math.degrees(north_m / 6378137.0)
+        lon = lon0 + math.degrees(east_m / (6378137.0 * math.cos(math.radians(lat0))))
+        reply = self.gcs.command_int(
+            m2.MAV_CMD_DO_REPOSITION, -1.0, 1.0, 0.0, NAN, round(lat * 1e7), round(lon * 1e7), up_m,
+            frame=m2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        )  # fmt: skip
+        assert reply.result == ACCEPTED, reply.describe()
+
+    def truth(self) -> dict[str, list[float]]:
+        """The plant's truth log (written when it exits)."""
+        return read_csv(self.out_dir / "truth.csv")
+
+
+def _request_fast_streams(gcs: Gcs) -> None:
+    """GLOBAL_POSITION_INT at 50 Hz of wall time: its time_boot_ms is the test's simulated clock."""
+    reply = gcs.command(m2.MAV_CMD_SET_MESSAGE_INTERVAL, m2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 20_000)
+    assert reply.result == ACCEPTED, reply.describe()
+
+
+@pytest.fixture
+def start(tmp_path: Path) -> Iterator[Callable[..., Vehicle]]:
+    """A factory: a started vehicle with extra parameters; every one is stopped at the end."""
+    started: list[Vehicle] = []
+
+    def make(**params: float) -> Vehicle:
+        out_dir = tmp_path / f"v{len(started)}"
+        wall = wall_client_params(out_dir)
+        path = Path(wall[1])
+        path.write_text(
+            path.read_text(encoding="utf-8") + "".join(f"{k} = {v}\n" for k, v in params.items()), "utf-8"
+        )
+        plant, port = start_plant(out_dir, "--seed", "3")
+        autopilot = start_autopilot(port, out_dir, *wall)
+        _, line = autopilot.wait_line(r"gcs link on 127\.0\.0\.1:\d+", 60.0)
+        gcs = Gcs(int(line.split("gcs link on 127.0.0.1:")[1].split(",")[0]))
+        v = Vehicle(plant, autopilot, gcs, out_dir, [])
+        started.append(v)
+        v.hello()
+        v.watch(
+            lambda m: (
+                m.get_type() == "SYS_STATUS"
+                and bool(m.onboard_control_sensors_health & m2.MAV_SYS_STATUS_PREARM_CHECK)
+            ),
+            60.0,
+            "SYS_STATUS with the pre-arm check passed",
+        )
+        _request_fast_streams(gcs)
+        return v
+
+    try:
+        yield make
+    finally:
+        for v in started:
+            v.gcs.close()
+            stop_pair(v.autopilot, v.plant)
+
+
+def _landing_distance_m(v: Vehicle) -> float:
+    stop_pair(v.autopilot, v.plant)
+    truth = v.truth()
+    return math.hypot(truth["x_enu_m"][-1] - truth["x_enu_m"][0], truth["y_enu_m"][-1] - truth["y_enu_m"][0])
+
+
+def test_link_loss_holds_returns_and_lands_at_home(start: Callable[..., Vehicle]) -> None:
+    """D1: HEARTBEATs stop → failsafe at COM_DL_LOSS_T (wall), Hold for COM_FAIL_ACT_T, Return, land
+    within 2 m of home, disarm."""
+    v = start()
+    v.take_off()
+    v.go(30.0, 20.0, 10.0)
+    v.watch(lambda m: m.get_type() == "GLOBAL_POSITION_INT" and abs(m.vx) + abs(m.vy) < 10, 30.0, "arrival")
+    v.hello()
+    last_hb = time.monotonic()
+    v.heartbeats = False
+    wall_s, boot_ms, text = v.text("Failsafe: ground station link lost", 15.0)
+    lost_after_s = wall_s - last_hb
+    assert 10.0 <= lost_after_s <= 10.3, lost_after_s
+    assert text == "Failsafe: ground station link lost: hold, return in 5 s"
+    v.mode(RTL, 10.0)
+    hold_s = (v.boot_ms - boot_ms) / 1000.0
+    assert 4.9 <= hold_s <= 5.2, hold_s
+    v.disarmed(90.0)
+    distance = _landing_distance_m(v)
+    assert distance < 2.0, distance
+    print(
+        f"link loss after {lost_after_s:.3f} s wall, hold {hold_s:.2f} s sim, "
+        f"landed {distance:.2f} m from home"
+    )
+
+
+def test_link_back_during_the_hold_delay_cancels_the_failsafe(start: Callable[..., Vehicle]) -> None:
+    v = start()
+    v.take_off()
+    v.heartbeats = False
+    v.text("Failsafe: ground station link lost", 15.0)
+    v.heartbeats = True
+    v.hello()
+    v.text("Failsafe cleared: ground station link lost", 5.0)
+    state = v.gcs.state()
+    assert (state.armed, state.custom_mode) == (True, LOITER)
+
+
+def test_battery_drain_warns_returns_lands_and_refuses_to_arm(start: Callable[..., Vehicle]) -> None:
+    """D5 with COM_LOW_BAT_ACT = 3: warning at 15 %, Return at 7 %, Land at 5 %; arming refused below
+    BAT_LOW_THR afterwards."""
+    v = start(SIM_BAT_MIN_PCT=0.0, SIM_BAT_DRAIN=120.0)
+    v.take_off()
+    v.go(40.0, 0.0, 10.0)
+    v.text("Warning: battery low", 120.0)
+    v.text("Failsafe: battery critical: hold, return in 5 s", 30.0)
+    v.mode(RTL, 15.0)
+    v.text("Failsafe: battery emergency: land", 30.0)
+    v.mode(LAND, 5.0)
+    battery = v.watch(lambda m: m.get_type() == "BATTERY_STATUS", 5.0, "BATTERY_STATUS")
+    assert 0 <= battery.battery_remaining <= 5
+    v.disarmed(60.0)
+    refused = v.command(m2.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert refused.result == TEMPORARILY_REJECTED
+    assert any(t.startswith("Arming denied: battery low") for t in refused.texts), refused.texts
+    status = v.watch(lambda m: m.get_type() == "SYS_STATUS", 5.0, "SYS_STATUS")
+    assert not status.onboard_control_sensors_health & m2.MAV_SYS_STATUS_PREARM_CHECK
+
+
+def test_geofence_distance_breach_holds_at_once(start: Callable[..., Vehicle]) -> None:
+    """D6: GF_MAX_HOR_DIST = 50 m, a reposition to 80 m: Hold within a tick of the crossing, not
+    deferred; the overshoot stays within v²/2a + 1 m; SYS_STATUS shows the breach."""
+    v = start(GF_MAX_HOR_DIST=50.0)
+    fence = v.watch(lambda m: m.get_type() == "SYS_STATUS", 5.0, "SYS_STATUS")
+    assert fence.onboard_control_sensors_enabled & m2.MAV_SYS_STATUS_GEOFENCE
+    assert fence.onboard_control_sensors_health & m2.MAV_SYS_STATUS_GEOFENCE
+    v.take_off()
+    v.go(80.0, 0.0, 10.0)
+    v.text("Failsafe: geofence breached: hold", 60.0)
+    status = v.watch(lambda m: m.get_type() == "SYS_STATUS", 5.0, "SYS_STATUS")
+    assert not status.onboard_control_sensors_health & m2.MAV_SYS_STATUS_GEOFENCE
+    # stopped: the vehicle brakes and holds (10 s of simulated time)
+    start_ms = v.boot_ms
+    v.watch(lambda m: v.boot_ms - start_ms > 10_000, 30.0, "10 s of holding")
+    state = v.gcs.state()
+    assert state.custom_mode == LOITER
+    stop_pair(v.autopilot, v.plant)
+    truth = v.truth()
+    dist = [math.hypot(x, y) for x, y in zip(truth["x_enu_m"], truth["y_enu_m"], strict=True)]
+    cruise, acc = 5.0, 3.0  # MPC_XY_CRUISE and MPC_ACC_HOR defaults (the reposition's speed and braking)
+    overshoot = max(dist) - 50.0
+    assert 0.0 < overshoot <= cruise**2 / (2 * acc) + 1.0, overshoot
+    print(f"geofence overshoot {overshoot:.2f} m (bound {cruise**2 / (2 * acc) + 1.0:.2f} m)")
+
+
+def test_arming_outside_a_fence_polygon_is_refused(start: Callable[..., Vehicle]) -> None:
+    """B2/D6: an inclusion polygon uploaded with the mission protocol that home is not in: arming is
+    refused, naming the fence; SYS_STATUS shows the fence enabled and breached."""
+    v = start()
+    home = v.watch(lambda m: m.get_type() == "GLOBAL_POSITION_INT", 10.0, "GLOBAL_POSITION_INT")
+    lat0, lon0 = home.lat / 1e7, home.lon / 1e7
+
+    def at(east_m: float, north_m: float) -> tuple[int, int]:
+        lat = lat0 + math.degrees(north_m / 6378137.0)
+        lon = lon0 + math.degrees(east_m / (6378137.0 * math.cos(math.radians(lat0))))
+        return round(lat * 1e7), round(lon * 1e7)
+
+    corners = [at(e, n) for e, n in ((100, -20), (140, -20), (140, 20), (100, 20))]
+    fence = m2.MAV_MISSION_TYPE_FENCE
+    gcs = v.gcs
+    reply = gcs.exchange(gcs.mav.mission_count_encode(1, 1, len(corners), fence))
+    for seq, (lat, lon) in enumerate(corners):
+        assert any(m.get_type() == "MISSION_REQUEST_INT" and m.seq == seq for m in reply), reply
+        item = gcs.mav.mission_item_int_encode(
+            1, 1, seq, m2.MAV_FRAME_GLOBAL, m2.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, 0, 1,
+            float(len(corners)), 0.0, 0.0, 0.0, lat, lon, 0.0, fence,
+        )  # fmt: skip
+        reply = gcs.exchange(item)
+    acks = [m for m in reply if m.get_type() == "MISSION_ACK"]
+    assert acks and acks[0].type == m2.MAV_MISSION_ACCEPTED, reply
+    refused = v.command(m2.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert refused.result == TEMPORARILY_REJECTED, refused.describe()
+    assert any(t.startswith("Arming denied: vehicle outside the geofence") for t in refused.texts), (
+        refused.texts
+    )
+    status = v.watch(lambda m: m.get_type() == "SYS_STATUS", 5.0, "SYS_STATUS")
+    assert status.onboard_control_sensors_enabled & m2.MAV_SYS_STATUS_GEOFENCE
+    assert not status.onboard_control_sensors_health & m2.MAV_SYS_STATUS_GEOFENCE
+    assert not status.onboard_control_sensors_health & m2.MAV_SYS_STATUS_PREARM_CHECK
+
+
+def test_plant_killed_in_flight_is_seen_within_0_2_s_of_wall_time(start: Callable[..., Vehicle]) -> None:
+    """E1: SIGKILL of the plant while hovering: 'Simulator lost' within 0.2 s of wall time; sensors
+    unhealthy in SYS_STATUS, HEARTBEAT CRITICAL and still at 1 Hz."""
+    v = start()
+    v.take_off(5.0)
+    v.plant.signal(signal.SIGKILL)
+    killed = time.monotonic()
+    wall_s, _, _ = v.text("Simulator lost", 5.0)
+    assert wall_s - killed <= 0.2 + 0.05, wall_s - killed  # watchdog 0.15 s, checked every 10 ms
+    hb = v.watch(
+        lambda m: (
+            m.get_type() == "HEARTBEAT"
+            and m.get_srcComponent() == 1
+            and m.system_status == m2.MAV_STATE_CRITICAL
+        ),
+        3.0,
+        "CRITICAL HEARTBEAT",
+    )
+    assert hb.base_mode & m2.MAV_MODE_FLAG_SAFETY_ARMED
+    status = v.watch(lambda m: m.get_type() == "SYS_STATUS", 3.0, "SYS_STATUS")
+    assert not status.onboard_control_sensors_health & m2.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    first = time.monotonic()
+    v.watch(lambda m: m.get_type() == "HEARTBEAT" and time.monotonic() - first > 2.5, 5.0, "heartbeats go on")
+    print(f"simulator loss reported {1000 * (wall_s - killed):.0f} ms after the kill")
