@@ -23,10 +23,9 @@ import contextlib
 import logging
 import os
 import time
-from dataclasses import asdict, dataclass
-from pathlib import Path
+from dataclasses import asdict
 
-from autopilot.airframe import Vehicle
+from autopilot.app_config import AppConfig
 from autopilot.clock import ClockResetError, LockstepClock, WallClock
 from autopilot.core import FlightCore
 from autopilot.flight_log import FlightLog
@@ -35,61 +34,20 @@ from autopilot.mavlink.codec import MavlinkCodec
 from autopilot.mavlink.commands.failure import attach_failures
 from autopilot.mavlink.encoders import event_severity
 from autopilot.mavlink.ground import GroundInterface, wall_us
-from autopilot.mavlink.link import LinkConfig
 from autopilot.mavlink.mission_service import MissionService
 from autopilot.mavlink.params_service import ParamService
+from autopilot.mavlink.signing import Signing
 from autopilot.mavlink.simlink import SimLink
 from autopilot.mavlink.telemetry import TelemetrySnapshot, snapshot_of
 from autopilot.mavlink.vehicle import VehicleService
 from autopilot.params import ParamStore, save_params
-from autopilot.setpoint_script import ScriptItem, SetpointScript
+from autopilot.setpoint_script import SetpointScript
 
 log = logging.getLogger("autopilot")
 
+__all__ = ["AppConfig", "FlightController", "loop_wall_clock"]
+
 _YIELD_MAX_S = 0.001  # lockstep with busy polling: the event loop runs at least this often [s, wall]
-
-
-@dataclass(frozen=True, slots=True)
-class AppConfig:
-    """Configuration of one flight-controller process.
-
-    Attributes:
-        vehicle: the shared vehicle description.
-        params: parameter values (the one table of :mod:`autopilot.params`).
-        instance: instance number N (system id 1+N).
-        sim_host: simulator address.
-        sim_port: simulator UDP port (4560+N by default).
-        lockstep: drive the loops from simulated time (True) or from the wall clock (False).
-        ground_truth: fly on HIL_STATE_QUATERNION instead of the estimator.
-        script: scripted setpoints, or None (stay disarmed).
-        duration_s: simulated seconds to run, then exit (None: until stopped).
-        log_dir: where flight.csv and summary.json go at exit (None: nowhere).
-        sim_timeout_s: wall time without simulator messages that counts as "simulator lost" [s].
-        links: MAVLink ground links (empty: no ground interface).
-        params_file: where parameter changes persist (None: not persisted).
-        busy_poll_us: in lockstep, after a tick poll the simulator socket for the next sensor datagram
-            for up to this long [µs] before sleeping in the event loop (0: never); see
-            :func:`autopilot.runtime.busy_poll` for why, and the cost (a busy core).
-        origin_lla: geodetic origin of the local frame ``(lat [deg], lon [deg], alt [m AMSL])``, as
-            PX4's ``commander set_ekf_origin`` sets it (None: the first GPS fix; with ``ground_truth``
-            the first truth sample).
-    """
-
-    vehicle: Vehicle
-    params: ParamStore
-    instance: int = 0
-    sim_host: str = "127.0.0.1"
-    sim_port: int = 4560
-    lockstep: bool = True
-    ground_truth: bool = False
-    script: tuple[ScriptItem, ...] | None = None
-    duration_s: float | None = None
-    log_dir: Path | None = None
-    sim_timeout_s: float = 0.15
-    links: tuple[LinkConfig, ...] = ()
-    params_file: Path | None = None
-    busy_poll_us: int = 0
-    origin_lla: tuple[float, float, float] | None = None
 
 
 def loop_wall_clock(params: ParamStore, period_us: int) -> WallClock:
@@ -169,6 +127,7 @@ class FlightController:
                     mission_current=lambda: self.mission_service.mission_current(wall_us()).msg,
                 ),
                 shared_services=(self.params_service, self.mission_service),
+                signing=Signing(config.signing_key),
             )
             attach_failures(self.ground, self.sim.inject_failure, self.core.battery)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import ipaddress
 import logging
 import os
 import signal
@@ -18,6 +19,7 @@ from autopilot.airframe import Frame, Vehicle, VehicleFileError, load_builtin_ve
 from autopilot.app import AppConfig, FlightController
 from autopilot.home import ENV_VARS, HomeError, join_home_values, resolve_home
 from autopilot.mavlink.link import LinkBindError, LinkConfig
+from autopilot.mavlink.signing import SigningKeyError, load_key
 from autopilot.params import ParamError, ParamStore, load_params
 from autopilot.setpoint_script import ScriptError, parse_script
 
@@ -56,19 +58,33 @@ def links_from_args(args: argparse.Namespace) -> tuple[LinkConfig, ...]:
     def tlog(name: str) -> Path | None:
         return None if tlog_dir is None else tlog_dir / f"{name}.tlog"
 
+    secure = set(args.secure_link)
+    names = {"gcs", "api", *(f"out{i + 1}" for i in range(len(args.out)))}
+    if secure - names:
+        raise CliError(
+            f"--secure-link {sorted(secure - names)[0]}: no such link (one of {', '.join(sorted(names))})"
+        )
+    bind = args.bind
     gcs = LinkConfig(
         "gcs",
-        ("127.0.0.1", _port(args.gcs_port, 18570 + n, "--gcs-port")),
+        (bind, _port(args.gcs_port, 18570 + n, "--gcs-port")),
         (_host_port(args.gcs_remote, "--gcs-remote"),),
         tlog("gcs"),
+        "gcs" in secure,
     )
     api_remote = _host_port(args.api_remote, "--api-remote") if args.api_remote else ("127.0.0.1", 14540 + n)
     api = LinkConfig(
-        "api", ("127.0.0.1", _port(args.api_port, 14580 + n, "--api-port")), (api_remote,), tlog("api")
+        "api",
+        (bind, _port(args.api_port, 14580 + n, "--api-port")),
+        (api_remote,),
+        tlog("api"),
+        "api" in secure,
     )
     outs = tuple(
-        LinkConfig(f"out{i + 1}", ("127.0.0.1", 0), (_host_port(text, "--out"),), tlog(f"out{i + 1}"))
-        for i, text in enumerate(args.out)
+        LinkConfig(
+            f"out{i + 1}", (bind, 0), (_host_port(t, "--out"),), tlog(f"out{i + 1}"), f"out{i + 1}" in secure
+        )
+        for i, t in enumerate(args.out)
     )
     return (gcs, api, *outs)
 
@@ -154,6 +170,28 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-mavlink", action="store_true", help="no ground links at all")
     ap.add_argument("--no-tlog", action="store_true", help="do not write .tlog files")
     ap.add_argument(
+        "--bind",
+        default="127.0.0.1",
+        help="address the ground links bind (default %(default)s: this machine)",
+    )
+    ap.add_argument(
+        "--signing-key",
+        type=Path,
+        help="MAVLink 2 signing key file (32 bytes, mode 0600); a key set by SETUP_SIGNING is kept there",
+    )
+    ap.add_argument(
+        "--secure-link",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="a link (gcs, api, outN) trusted with the first SETUP_SIGNING key (repeatable)",
+    )
+    ap.add_argument(
+        "--require-signing",
+        action="store_true",
+        help="refuse to start with a non-loopback --bind and no signing key",
+    )
+    ap.add_argument(
         "--params-file",
         type=Path,
         help="parameters persist here across restarts (loaded at start, saved on every change)",
@@ -213,7 +251,31 @@ def config_from_args(args: argparse.Namespace, environ: Mapping[str, str] | None
         params_file=args.params_file,
         busy_poll_us=args.busy_poll_us,
         origin_lla=origin,
+        signing_key=_signing_key(args),
     )
+
+
+def _signing_key(args: argparse.Namespace) -> Path | None:
+    """The key file, checked now; a non-loopback bind without one is warned about (or refused)."""
+    path: Path | None = args.signing_key
+    if path is not None and path.exists():
+        try:
+            load_key(path)
+        except SigningKeyError as exc:
+            raise CliError(str(exc)) from None
+    keyed = path is not None and path.exists()
+    try:
+        loopback = ipaddress.ip_address(args.bind).is_loopback
+    except ValueError:
+        raise CliError(f"--bind {args.bind}: not an IP address") from None
+    if not keyed and not loopback:
+        if args.require_signing:
+            raise CliError(f"--bind {args.bind} without a signing key (--require-signing)")
+        logging.getLogger("autopilot").warning(
+            "ground links bound to %s without MAVLink signing: anyone on that network can fly the vehicle",
+            args.bind,
+        )
+    return path
 
 
 async def _main_async(config: AppConfig) -> None:

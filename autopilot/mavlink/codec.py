@@ -287,6 +287,14 @@ class MavlinkCodec:
                 return []
             stats.messages_in += 1
             return [msg]
+        if mav.signing.secret_key is not None:
+            # signing on: only whole MAVLink 2 frames (MAVLink 1 cannot be signed: a downgrade)
+            frames = split_frames(data)
+            if frames is None:
+                stats.bad_datagrams += 1
+                stats.bad_frames += 1
+                return []
+            return [m for m in (self.decode_frame(f) for _, f in frames) if m is not None]
         # one datagram, one parse: a partial frame left by the previous datagram is discarded
         mav.buf = bytearray()
         mav.buf_index = 0

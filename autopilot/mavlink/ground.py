@@ -20,6 +20,7 @@ from collections.abc import Callable, Sequence
 from autopilot.mavlink.codec import MavlinkCodec, MAVLinkMessage
 from autopilot.mavlink.link import LinkConfig, MavlinkUdpLink
 from autopilot.mavlink.service import Address, Outgoing, Service
+from autopilot.mavlink.signing import Signing
 from autopilot.mavlink.vehicle import VehicleService
 
 log = logging.getLogger("autopilot.ground")
@@ -42,6 +43,7 @@ class GroundInterface:
         system_id: int,
         vehicle_service: Callable[[MavlinkCodec], VehicleService],
         shared_services: Sequence[Service] = (),
+        signing: Signing | None = None,
     ) -> None:
         self.system_id = system_id
         self._links: list[MavlinkUdpLink] = []
@@ -49,11 +51,15 @@ class GroundInterface:
         self._shared = list(shared_services)
         self._route: dict[Address, MavlinkUdpLink] = {}
         self._last_poll_us = 0
+        self.signing = signing if signing is not None else Signing()
         for cfg in links:
             codec = MavlinkCodec(system_id, 1)
+            self.signing.attach(codec.mav)  # every ground link under the one key
             link = MavlinkUdpLink(cfg, codec, self._on_message)
             self._links.append(link)
-            self._vehicle[cfg.name] = vehicle_service(codec)
+            service = vehicle_service(codec)
+            service.signing, service.link_secure = self.signing, cfg.secure
+            self._vehicle[cfg.name] = service
 
     @property
     def links(self) -> tuple[MavlinkUdpLink, ...]:
@@ -121,8 +127,10 @@ class GroundInterface:
             self.broadcast(any_service.statustext(text, severity).msg)
 
     def poll(self) -> None:
-        """Run every service's timers once."""
+        """Run every service's timers once (and keep the signing timestamp with the wall clock)."""
         now = wall_us()
+        if self.signing.active:
+            self.signing.refresh()
         for link in self._links:
             self._send(self._vehicle[link.config.name].poll(now), link)
         for service in self._shared:

@@ -68,12 +68,17 @@ class LinkConfig:
         bind: local address to bind (port 0: any free port).
         outputs: addresses that always get our messages.
         tlog: file for the link's traffic, or None.
+        secure: the operator trusts this link with the first signing key (SETUP_SIGNING).
     """
 
     name: str
     bind: Address
     outputs: tuple[Address, ...] = ()
     tlog: Path | None = None
+    secure: bool = False
+
+
+_SETUP_SIGNING = 256  # SETUP_SIGNING's message id
 
 
 class _Protocol(asyncio.DatagramProtocol):
@@ -147,8 +152,8 @@ class MavlinkUdpLink:
         if addr not in self._peers and len(self._peers) >= _MAX_PEERS:
             self._peers.pop(next(iter(self._peers)))
         self._peers[addr] = time.monotonic()
-        if self._tlog is not None:
-            self._tlog.write(data)
+        if self._tlog is not None and not any(m.get_msgId() == _SETUP_SIGNING for m in msgs):
+            self._tlog.write(data)  # a signing key never reaches a log
         for msg in msgs:
             self._on_message(msg, addr, self)
 

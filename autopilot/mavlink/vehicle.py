@@ -33,6 +33,7 @@ from autopilot.mavlink.commands import COMMANDS, CommandRequest
 from autopilot.mavlink.encoders import ENCODERS, heartbeat, loop_health_values
 from autopilot.mavlink.protocol_version import register
 from autopilot.mavlink.service import Address, Outgoing
+from autopilot.mavlink.signing import Signing
 from autopilot.mavlink.streams import StreamSchedule
 from autopilot.mavlink.telemetry import DEFAULT_STREAMS_HZ, TelemetrySnapshot
 from autopilot.messages import VehicleState
@@ -121,6 +122,8 @@ class VehicleService:
         self.inject_failure: Callable[[int, int, int], None] | None = None  # to the simulator
         self.battery_failed: Callable[[bool], None] = _ignore
         self.mute: Callable[[bool], None] = _ignore
+        self.signing = Signing()  # the ground links' (the ground interface gives its own)
+        self.link_secure = False  # this link may set the first signing key
 
     def statustext(
         self, text: str, severity: int = m2.MAV_SEVERITY_INFO, to: Address | None = None
@@ -137,9 +140,15 @@ class VehicleService:
         """
         kind = msg.get_type()
         if kind == "HEARTBEAT":
-            if msg.type == m2.MAV_TYPE_GCS:  # only a ground station keeps the data link alive (PX4)
+            # only a ground station keeps the data link alive (PX4); with signing on, only a signed one
+            # (an unsigned HEARTBEAT is let in for discovery, and a spoofed one must not mask a loss)
+            if msg.type == m2.MAV_TYPE_GCS and (not self.signing.active or getattr(msg, "_signed", False)):
                 self.nav.commander.on_gcs_heartbeat(self._clock_us())
             return []
+        if kind == "SETUP_SIGNING":
+            if (msg.target_system, msg.target_component) not in ((self.system_id, self.component_id), (0, 0)):
+                return []
+            return [self.statustext(self._setup_signing(msg), m2.MAV_SEVERITY_NOTICE, sender)]
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
             if msg.target_system not in (0, self.system_id) or msg.target_component not in (
                 0,
@@ -163,6 +172,20 @@ class VehicleService:
                 return []
             return self._setpoint(msg, sender)
         return []
+
+    def _setup_signing(self, msg: MAVLinkMessage) -> str:
+        """SETUP_SIGNING (it has no ACK; the answer is a STATUSTEXT): refused while armed; the first key
+        only over a link marked secure; a change (or an all-zero key: off) only signed with the current
+        key, which the codec has checked already (an unsigned one never gets here)."""
+        if self.nav.armed:
+            return "Signing setup refused while armed"
+        if self.signing.active and not getattr(msg, "_signed", False):
+            return "Signing setup refused: not signed with the current key"
+        if not self.signing.active and not self.link_secure:
+            return "Signing setup refused: link not marked secure"
+        key = bytes(msg.secret_key)
+        self.signing.set_key(key, int(msg.initial_timestamp))
+        return "Signing enabled" if self.signing.active else "Signing disabled"
 
     def _setpoint(self, msg: MAVLinkMessage, sender: Address) -> list[Outgoing]:
         now_us = self._clock_us()
