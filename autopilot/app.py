@@ -150,7 +150,7 @@ class FlightController:
     def _publish(self, events: tuple[str, ...]) -> None:
         """The navigator's events as log lines and STATUSTEXT; mission progress after a navigator run."""
         for text in events:
-            log.info("%s", text)
+            log.info("%s [t=%.3f s]", text, self.core.sim_time_s)
             if self.ground is not None:
                 self.ground.statustext(text, event_severity(text))
         if self.ground is None:

@@ -103,6 +103,7 @@ class FlightCore:
         self.mission_store = MissionStore()
         self.executor = MissionExecutor(self.mission_store, params, self.to_local, self.home_amsl)
         self.navigator.attach_mission(self.executor)
+        self.navigator.commander.load_fence = lambda fence: fence.load(self.mission_store, self.to_local)
         self.battery = SimBattery(params)
         self.sensors_ok = True  # False from the simulator watchdog's alarm to the next sample
         self.simulator_lost = False  # lost while armed: latched until disarmed (the failsafe lands)
@@ -291,7 +292,6 @@ class FlightCore:
             feed_script(self.script, self.navigator, self.t0_us, now_us, state)
         spec = self.att_sp.thrust_acc_enu_m_s2[2] if self.att_sp is not None else 0.0
         nav = self.navigator
-        nav.commander.geofence.load(self.mission_store, self.to_local)
         nav.commander.health = self.health(now_us)
         out = nav.update(now_us, state, dt, spec / _G)
         self._nav_out = out

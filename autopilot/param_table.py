@@ -295,6 +295,7 @@ PARAMS: tuple[ParamDef, ...] = (
     ),
     _f("GF_MAX_HOR_DIST", 0.0, 0.0, 10000.0, "m", _FS, "Largest horizontal distance from home (0: off)."),
     _f("GF_MAX_VER_DIST", 0.0, 0.0, 10000.0, "m", _FS, "Largest height above home (0: off)."),
+    _i("GF_PREDICT", 1, 0, 1, "", _FS, "1: act when braking now would stop outside the fence (PX4's)."),
     # --- system ---------------------------------------------------------------------------------------
     _i(
         "SYS_FAILURE_EN",

@@ -8,14 +8,18 @@ set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # The newest 3.x release on PyPI (3.17.4 bundles mavsdk_server v3.17.4); 3.10.2 behaves the same here.
 version="3.17.4"
+# what some official examples import besides mavsdk (upload_params, offboard_from_csv: anyio;
+# camera_params: aioconsole; rtk_base_ublox: pyserial; logfile_download: tqdm)
+extras="anyio aioconsole tqdm pyserial"
 py="${PYTHON:-python3}"
 venv="${MAVSDK3_VENV:-$here/.venv-mavsdk3}"
-stamp="$venv/.installed-mavsdk-$version"
+stamp="$venv/.installed-mavsdk-$version-extras"
 if [ ! -f "$stamp" ]; then
   if [ ! -x "$venv/bin/python" ]; then
     "$py" -m venv "$venv" >&2
   fi
-  "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "mavsdk==$version" >&2
+  # shellcheck disable=SC2086 # the extras are separate words
+  "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "mavsdk==$version" $extras >&2
   touch "$stamp"
 fi
 echo "$venv/bin/python"

@@ -79,6 +79,8 @@ class LinkConfig:
 
 
 _SETUP_SIGNING = 256  # SETUP_SIGNING's message id
+_STATUSTEXT = 253
+STATUSTEXT_PER_S = 10
 
 
 class _Protocol(asyncio.DatagramProtocol):
@@ -106,6 +108,9 @@ class MavlinkUdpLink:
         self.local_address: Address | None = None
         self.messages_sent = 0
         self.muted = False  # injected MAVLink-signal failure: nothing goes out
+        self.statustexts_dropped = 0
+        self._text_tokens = float(STATUSTEXT_PER_S)
+        self._text_refill_s = time.monotonic()
 
     @property
     def peers(self) -> tuple[Address, ...]:
@@ -157,10 +162,26 @@ class MavlinkUdpLink:
         for msg in msgs:
             self._on_message(msg, addr, self)
 
+    def _statustext_allowed(self) -> bool:
+        """A token bucket: at most STATUSTEXT_PER_S texts a second (bursts of as many), so that a flood
+        of refused commands cannot turn into a flood of texts."""
+        now = time.monotonic()
+        self._text_tokens = min(
+            float(STATUSTEXT_PER_S), self._text_tokens + (now - self._text_refill_s) * STATUSTEXT_PER_S
+        )
+        self._text_refill_s = now
+        if self._text_tokens < 1.0:
+            return False
+        self._text_tokens -= 1.0
+        return True
+
     def send(self, msg: MAVLinkMessage, to: Address | None = None) -> None:
         """Send to one peer, or (``to`` None) to every peer heard from and every output."""
         transport = self._transport
         if transport is None or self.muted:
+            return
+        if msg.get_msgId() == _STATUSTEXT and not self._statustext_allowed():
+            self.statustexts_dropped += 1
             return
         frame = self.codec.encode(msg)
         if self._tlog is not None:

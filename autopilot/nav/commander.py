@@ -30,7 +30,7 @@ from typing import Protocol
 
 from autopilot.messages import VehicleState
 from autopilot.nav.failsafe import NO_FAILSAFE, Action, Decision, Failsafe
-from autopilot.nav.geofence import Geofence
+from autopilot.nav.geofence import Geofence, stopping_point
 from autopilot.nav.land_detector import LandDetector
 from autopilot.nav.safety import HEALTHY, Conditions, Health, arming_refusal, failsafe_triggers
 from autopilot.nav.types import ACCEPTED, Events, FlightMode, Home, LandedState, Outcome, Result
@@ -68,6 +68,10 @@ class ArmingListener(Protocol):
         """The operator chose OFFBOARD and its setpoints are older than ``COM_OF_LOSS_T``."""
 
 
+def _no_fence(_fence: Geofence) -> None:
+    """No fence plan to read (a commander without a mission store)."""
+
+
 def yaw_of(state: VehicleState) -> float:
     """ENU yaw of ``state`` [rad]."""
     return quat_yaw(state.q_enu_flu)
@@ -102,6 +106,7 @@ class Commander:
         # seconds apart (ArduPilot's "spurious GCS failsafe at high speed-up"); the process gives its
         # wall clock, as the simulator watchdog uses wall time
         self.link_clock: Callable[[], int] | None = None
+        self.load_fence: Callable[[Geofence], None] = _no_fence  # the core reads its fence plan in
         self.terminated = False
         self.fence_breach: str | None = None
 
@@ -111,9 +116,9 @@ class Commander:
 
     def reset(self) -> None:
         """Back to the state after construction (PREFLIGHT_REBOOT); the listener stays bound."""
-        listener, link_clock = self._listener, self.link_clock
+        listener, link_clock, load_fence = self._listener, self.link_clock, self.load_fence
         self.__init__(self._params, self._events)  # type: ignore[misc]
-        self._listener, self.link_clock = listener, link_clock
+        self._listener, self.link_clock, self.load_fence = listener, link_clock, load_fence
 
     @property
     def in_air(self) -> bool:
@@ -205,9 +210,18 @@ class Commander:
         )
 
     def _fence(self, state: VehicleState) -> str | None:
+        """Why the position, or with ``GF_PREDICT`` the point where braking now would stop, is outside
+        the geofence (None: inside)."""
+        self.load_fence(self.geofence)  # a fence uploaded since the last period counts at once
         p = self._params
         home = self.home.pos_enu_m if self.home is not None else None
-        return self.geofence.breach(state.pos_enu_m, home, p.get("GF_MAX_HOR_DIST"), p.get("GF_MAX_VER_DIST"))
+        limits = (p.get("GF_MAX_HOR_DIST"), p.get("GF_MAX_VER_DIST"))
+        why = self.geofence.breach(state.pos_enu_m, home, *limits)
+        if why is None and p.get_int("GF_PREDICT") == 1:
+            stop = stopping_point(state, p.get("MPC_ACC_HOR"), p.get("MPC_ACC_VERT"), p.get("MPC_JERK_AUTO"))
+            why = self.geofence.breach(stop, home, *limits)
+            why = None if why is None else f"{why}, predicted"
+        return why
 
     def _run_failsafe(self, now_us: int, state: VehicleState | None) -> None:
         """The failsafe state machine on this period's conditions; its events go out as STATUSTEXT."""

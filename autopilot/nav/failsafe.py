@@ -50,17 +50,18 @@ class Clear(enum.Enum):
 
 
 class Cause(enum.Enum):
-    """The conditions that trigger a failsafe; the value is what STATUSTEXT says."""
+    """The conditions that trigger a failsafe; the value is what STATUSTEXT says (kept short: a
+    STATUSTEXT holds 50 characters, and "Failsafe cleared (mode changed): " takes 33)."""
 
-    GCS_LINK_LOST = "ground station link lost"
-    OFFBOARD_LOST = "offboard setpoints lost"
-    ESTIMATE_LOST = "position estimate lost"
+    GCS_LINK_LOST = "data link lost"
+    OFFBOARD_LOST = "offboard lost"
+    ESTIMATE_LOST = "position lost"
     BATTERY_LOW = "battery low"
     BATTERY_CRITICAL = "battery critical"
     BATTERY_EMERGENCY = "battery emergency"
     GEOFENCE = "geofence breached"
     SIMULATOR_LOST = "simulator lost"
-    LOOP_OVERRUN = "control loop overrunning"
+    LOOP_OVERRUN = "control loop overruns"
 
 
 @dataclass(frozen=True, slots=True)
@@ -164,10 +165,14 @@ class Failsafe:
                 del self._entries[cause]  # gone before its action engaged, or an action that follows it
                 if t.action > Action.WARN:
                     events.append(f"Failsafe cleared: {cause.value}")
+        if not armed:  # warnings stay (said once); actions end, but Terminate
+            self._clear(
+                lambda e: e.trigger.clear is not Clear.NEVER and e.trigger.action > Action.WARN,
+                events,
+                "disarmed",
+            )
         # disarmed, only the warnings count as seen: a condition still holding at arming starts then
         self._held = held if armed else frozenset(c for c in held if c in self._entries)
-        if not armed:
-            self._clear(lambda e: e.trigger.clear is not Clear.NEVER, events, "disarmed")
         self.decision = self._decide(tuple(events))
         return self.decision
 

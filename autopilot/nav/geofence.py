@@ -20,6 +20,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+from autopilot.messages import VehicleState
 from autopilot.nav.mission import MissionStore
 from autopilot.nav.mission_model import Command, MissionItem, MissionType
 from autopilot.rotation import Vec3
@@ -90,6 +91,22 @@ def zones_of(items: Sequence[MissionItem], to_local: ToLocal) -> tuple[Zone, ...
         else:
             k += 1  # the return point, or anything else: not a zone
     return tuple(zones)
+
+
+def braking_distance_m(speed_m_s: float, acc_m_s2: float, jerk_m_s3: float) -> float:
+    """Distance to stop from ``speed_m_s`` with deceleration ``acc_m_s2`` reached at ``jerk_m_s3``:
+    v²/2a, plus v·a/2j for the ramp of the deceleration (the smoother's profile)."""
+    v = abs(speed_m_s)
+    return v * v / (2.0 * acc_m_s2) + v * acc_m_s2 / (2.0 * jerk_m_s3)
+
+
+def stopping_point(state: VehicleState, acc_hor_m_s2: float, acc_ver_m_s2: float, jerk_m_s3: float) -> Vec3:
+    """Where the vehicle would stop if it braked now [m, ENU] (PX4's ``GF_PREDICT``)."""
+    (x, y, z), (vx, vy, vz) = state.pos_enu_m, state.vel_enu_m_s
+    speed = math.hypot(vx, vy)
+    k = braking_distance_m(speed, acc_hor_m_s2, jerk_m_s3) / speed if speed > 1e-6 else 0.0
+    up = braking_distance_m(vz, acc_ver_m_s2, jerk_m_s3) if vz > 0.0 else 0.0
+    return (x + vx * k, y + vy * k, z + up)
 
 
 class Geofence:

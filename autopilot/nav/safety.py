@@ -119,16 +119,17 @@ def failsafe_triggers(params: ParamStore, c: Conditions) -> tuple[Trigger, ...]:
 
 
 def _battery(params: ParamStore, remaining: float) -> list[Trigger]:
+    """Every level reached holds (an emergency is critical and low too: none of them "clears")."""
     act = params.get_int("COM_LOW_BAT_ACT")
+    out: list[Trigger] = []
+    if remaining <= params.get("BAT_LOW_THR"):
+        out.append(Trigger(Cause.BATTERY_LOW, Action.WARN))
+    if remaining <= params.get("BAT_CRIT_THR"):
+        out.append(Trigger(Cause.BATTERY_CRITICAL, {2: Action.LAND, 3: Action.RTL}.get(act, Action.WARN)))
     if remaining <= params.get("BAT_EMERGEN_THR"):
         action = Action.LAND if act in (2, 3) else Action.WARN
-        return [Trigger(Cause.BATTERY_EMERGENCY, action, Clear.ON_DISARM, deferrable=False)]
-    if remaining <= params.get("BAT_CRIT_THR"):
-        action = {2: Action.LAND, 3: Action.RTL}.get(act, Action.WARN)
-        return [Trigger(Cause.BATTERY_CRITICAL, action)]
-    if remaining <= params.get("BAT_LOW_THR"):
-        return [Trigger(Cause.BATTERY_LOW, Action.WARN)]
-    return []
+        out.append(Trigger(Cause.BATTERY_EMERGENCY, action, Clear.ON_DISARM, deferrable=False))
+    return out
 
 
 def arming_refusal(params: ParamStore, c: Conditions, *, has_state: bool, has_home: bool) -> str | None:

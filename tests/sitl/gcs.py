@@ -116,6 +116,7 @@ class Gcs:
         self.codec = MavlinkCodec(GCS_SYSID, GCS_COMPID)
         self.mav = self.codec.mav
         self._ping_seq = 0
+        self._heartbeat_sent_s = -1e9
         self._nonce = 0
         self.last_heartbeat: MAVLinkMessage | None = None
         self.armed_log: list[bool] = []  # the armed flag of every HEARTBEAT received, drained ones too
@@ -175,8 +176,14 @@ class Gcs:
     # exchanges
 
     def exchange(self, *msgs: MAVLinkMessage, timeout_s: float = 3.0) -> list[MAVLinkMessage]:
-        """Send ``msgs`` then the PING sentinel; all the vehicle sent until the sentinel came back."""
+        """Send ``msgs`` then the PING sentinel; all the vehicle sent until the sentinel came back.
+
+        A ground station's HEARTBEAT goes first when a second has passed since the last one, as a
+        real one keeps its 1 Hz heartbeat (else the vehicle's data-link failsafe, on wall time, acts)."""
         self.drain()
+        if time.monotonic() - self._heartbeat_sent_s >= 1.0:
+            self.send(self.mav.heartbeat_encode(m2.MAV_TYPE_GCS, m2.MAV_AUTOPILOT_INVALID, 0, 0, 0))
+            self._heartbeat_sent_s = time.monotonic()
         self.send(*msgs)
         self._ping_seq += 1
         seq = self._ping_seq

@@ -32,12 +32,12 @@ def test_link_loss_holds_for_the_delay_then_returns_and_stays_after_the_link_com
     assert step(fs, 0.0) == (Action.NONE, False)
     d = fs.update(1 * S, (DLL,), armed=True)
     assert (d.action, d.delaying, d.until_us, d.cause) == (Action.HOLD, True, 6 * S, Cause.GCS_LINK_LOST)
-    assert d.events == ("Failsafe: ground station link lost: hold, return in 5 s",)
+    assert d.events == ("Failsafe: data link lost: hold, return in 5 s",)
     assert step(fs, 5.98, DLL) == (Action.HOLD, True)
     assert step(fs, 6.0, DLL) == (Action.RTL, False)
     # the link returns: the Return stays until a mode change or disarm (ClearCondition::OnModeChangeOrDisarm)
     assert step(fs, 7.0) == (Action.RTL, False)
-    assert fs.on_user_mode_change() == ("Failsafe cleared (mode changed): ground station link lost",)
+    assert fs.on_user_mode_change() == ("Failsafe cleared (mode changed): data link lost",)
     assert step(fs, 7.02) == (Action.NONE, False)
 
 
@@ -46,7 +46,7 @@ def test_link_returning_during_the_hold_delay_cancels_the_failsafe() -> None:
     step(fs, 0.0, DLL)
     assert step(fs, 3.0, DLL) == (Action.HOLD, True)
     d = fs.update(3 * S + 20_000, (), armed=True)
-    assert (d.action, d.events) == (Action.NONE, ("Failsafe cleared: ground station link lost",))
+    assert (d.action, d.events) == (Action.NONE, ("Failsafe cleared: data link lost",))
     assert step(fs, 10.0) == (Action.NONE, False)
 
 

@@ -6,7 +6,10 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
+import pytest
+
 from autopilot.nav.failsafe import Cause
+from autopilot.nav.geofence import braking_distance_m
 from autopilot.nav.mission import MissionItem, MissionType
 from autopilot.nav.mission_model import Command, Frame
 from autopilot.nav.safety import HEALTHY
@@ -40,7 +43,7 @@ def test_link_loss_holds_then_returns_and_lands_at_home() -> None:
     # COM_FAIL_ACT_T = 5 s of hold first
     assert 15_000_000 < flight.t_us - last_hb <= 15_000_000 + 2 * TICK_US
     assert math.dist(flight.pos, held_at) < 1e-4  # held; the last period is the first of the climb
-    assert any(e.startswith("Failsafe: ground station link lost: hold, return in 5 s") for e in flight.events)
+    assert any(e.startswith("Failsafe: data link lost: hold, return in 5 s") for e in flight.events)
     flight.run_until(lambda o: not o.armed, 120.0)
     assert math.hypot(flight.pos[0], flight.pos[1]) < 1e-6  # home
     assert "Landed" in flight.events
@@ -55,7 +58,7 @@ def test_link_back_during_the_hold_delay_resumes_the_mission_mode_of_the_operato
     nav.commander.on_gcs_heartbeat(flight.t_us)
     flight.step()
     assert nav.commander.decision.action.name == "NONE"
-    assert "Failsafe cleared: ground station link lost" in flight.events
+    assert "Failsafe cleared: data link lost" in flight.events
     flight.run(10.0)
     assert nav.mode is FlightMode.AUTO_LOITER and nav.armed
 
@@ -143,7 +146,7 @@ def test_battery_drain_warns_returns_then_lands_and_arming_is_refused_when_low()
 
 
 def test_geofence_distance_breach_holds_at_once_and_arming_outside_is_refused() -> None:
-    flight = flying(GF_MAX_HOR_DIST=50.0)
+    flight = flying(GF_MAX_HOR_DIST=50.0, GF_PREDICT=0)
     nav = flight.nav
     assert nav.reposition(flight.t_us, flight.state, (80.0, 0.0, 10.0), None).ok
     flight.run_until(lambda o: o.mode is not FlightMode.AUTO_LOITER or flight.pos[0] > 50.0, 60.0)
@@ -205,3 +208,19 @@ def test_fence_polygon_from_the_mission_protocol_and_radius_zero_circle_ignored(
     refused = c.arm(flight.t_us, flight.state)
     assert refused.result is Result.TEMPORARILY_REJECTED
     assert refused.reason == "Arming denied: vehicle outside the geofence (outside the fence)"
+
+
+def test_geofence_prediction_stops_the_vehicle_at_the_fence() -> None:
+    """GF_PREDICT = 1 (the default): the breach is the braking point's, so the hold stops at the fence."""
+    flight = flying(GF_MAX_HOR_DIST=50.0)
+    nav = flight.nav
+    assert nav.reposition(flight.t_us, flight.state, (80.0, 0.0, 10.0), None).ok
+    flight.run_until(lambda o: nav.commander.decision.cause is Cause.GEOFENCE, 60.0)
+    triggered_at = flight.pos[0]
+    # at cruise speed, the braking distance (5 m/s, MPC_ACC_HOR 3 m/s², MPC_JERK_AUTO 4 m/s³) before 50 m
+    assert triggered_at == pytest.approx(50.0 - braking_distance_m(5.0, 3.0, 4.0), abs=0.2)
+    assert flight.events[-1] == "Failsafe: geofence breached: hold"
+    assert nav.commander.fence_breach == "more than 50 m from home, predicted"
+    farthest = max(o.setpoint.pos_enu_m[0] for o in flight.run(10.0) if o.setpoint and o.setpoint.pos_enu_m)
+    assert farthest <= 50.0  # braking (the smoother's profile) ends inside the fence
+    assert flight.pos[0] == pytest.approx(triggered_at, abs=0.11)  # holds where it began (a tick: 0.1 m)

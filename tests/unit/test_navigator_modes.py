@@ -312,7 +312,7 @@ def test_offboard_flies_the_setpoint_unsmoothed_holds_when_it_is_lost_and_resume
     flight.run_until(lambda o: o.mode is not FlightMode.OFFBOARD, 2.0)
     assert 1_000_000 < flight.t_us - velocity.timestamp_us <= 1_000_000 + 20_000
     # the failsafe's Hold (COM_OBL_RC_ACT 0: Position, which is Hold without RC), not deferred
-    assert flight.events[-1] == "Failsafe: offboard setpoints lost: hold"
+    assert flight.events[-1] == "Failsafe: offboard lost: hold"
     assert flight.nav.mode is FlightMode.AUTO_LOITER
     assert flight.nav.user_mode is FlightMode.OFFBOARD
     lost_at = flight.pos
@@ -324,7 +324,7 @@ def test_offboard_flies_the_setpoint_unsmoothed_holds_when_it_is_lost_and_resume
     # setpoints again: the operator's OFFBOARD resumes (PX4: the fallback clears with its condition)
     flight.nav.offboard_setpoint(OffboardTarget(flight.t_us, pos_enu_m=(0.0, 0.0, 5.0)))
     flight.run_until(lambda o: o.mode is FlightMode.OFFBOARD, 0.1)
-    assert "Failsafe cleared: offboard setpoints lost" in flight.events
+    assert "Failsafe cleared: offboard lost" in flight.events
 
 
 def test_offboard_attitude_target_bypasses_the_position_loop() -> None:
