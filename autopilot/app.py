@@ -278,6 +278,16 @@ class FlightController:
             "loop_health": asdict(self.health.report()),
             "sim_link": asdict(self.sim.counters),
             "codec": asdict(self.sim.codec.stats),
+            # per ground link: datagrams, refused frames by kind, texts dropped by the rate limit
+            "ground_links": {
+                link.config.name: {
+                    **asdict(link.codec.stats),
+                    "statustexts_dropped": link.statustexts_dropped,
+                }
+                for link in (self.ground.links if self.ground is not None else ())
+            },
+            "signing": asdict(self.ground.signing.counters) if self.ground is not None else None,
+            "output_faults": self.core.output_faults,
             "estimator_origin": self.core.estimator.origin_lla,
             "ground_truth_mode": self.config.ground_truth,
             "nice": os.getpriority(os.PRIO_PROCESS, 0),  # the process's niceness (autopilot --nice)

@@ -110,6 +110,7 @@ class FlightCore:
         self.loop_overrun = False  # the loop's owner says it overruns (a warning; arming refused)
         self._last_fix_us: int | None = None  # time of the last 3D GNSS fix [µs]
         self.events: list[str] = []  # the core's own events, published with the navigator's
+        self.output_faults = 0  # periods whose outputs were not finite in [0, 1] (stopped instead)
         self.row_sink: RowSink | None = None
         self.t0_us: int | None = None  # time of the first sample of the current timeline
         self.sensor_time_us = 0
@@ -192,18 +193,11 @@ class FlightCore:
 
     def health(self, now_us: int) -> Health:
         """What the commander's checks read of this core's inputs at ``now_us`` [µs]."""
-        if not self.navigator.armed:
-            self.simulator_lost = False
-        fix = self._last_fix_us
-        estimate_ok = self.ground_truth or (
-            fix is not None and now_us - fix <= self.params.get("EKF2_NOAID_TOUT")
-        )
+        self.simulator_lost = self.simulator_lost and self.navigator.armed
+        fix, timeout_us = self._last_fix_us, self.params.get("EKF2_NOAID_TOUT")
+        ok = self.ground_truth or (fix is not None and now_us - fix <= timeout_us)
         return Health(
-            sensors_ok=self.sensors_ok,
-            simulator_lost=self.simulator_lost,
-            estimate_ok=estimate_ok,
-            battery_remaining=self.battery.remaining,
-            loop_overrun=self.loop_overrun,
+            self.sensors_ok, self.simulator_lost, ok, True, self.battery.remaining, self.loop_overrun
         )
 
     def _catch_up(self) -> None:
@@ -339,7 +333,13 @@ class FlightCore:
             return self._stop_motors(idle=False)
         w_max = self.vehicle.rotor_speed_max_rad_s
         s = cmd.speed_rad_s
-        norm = (s[0] / w_max, s[1] / w_max, s[2] / w_max, s[3] / w_max)
+        a, b, c, d = s[0] / w_max, s[1] / w_max, s[2] / w_max, s[3] / w_max
+        norm = (a, b, c, d)
+        if not (0.0 <= a <= 1.0 and 0.0 <= b <= 1.0 and 0.0 <= c <= 1.0 and 0.0 <= d <= 1.0):
+            # never out of [0, 1] and never NaN on the wire (a NaN fails every comparison)
+            self.output_faults += 1
+            log.error("actuator outputs %s not finite in [0, 1]: motors stopped this period", norm)
+            return self._stop_motors(idle=False)
         self._flown = (now_us, state, cmd, norm)  # bookkept after the outputs are sent (_record_flown)
         return ActuatorOutputs(self.sensor_time_us, norm, True, self.lockstep)
 

@@ -8,6 +8,7 @@ and dropped.
 
 from __future__ import annotations
 
+import dataclasses
 import struct
 from dataclasses import dataclass
 from typing import Any, TypeAlias
@@ -26,8 +27,9 @@ class CodecStats:
         datagrams_in: datagrams given to :meth:`MavlinkCodec.decode_datagram`.
         messages_in: messages decoded.
         bad_datagrams: datagrams that held at least one undecodable frame or trailing garbage.
-        bad_frames: undecodable frames (bad prefix, CRC, length, unknown id).
+        bad_frames: frames refused (undecodable, or decodable but never to be dispatched).
         messages_out: messages encoded.
+        by_kind: ``bad_frames`` by reason (:data:`REJECT_KINDS`), each frame counted once.
     """
 
     datagrams_in: int = 0
@@ -35,6 +37,37 @@ class CodecStats:
     bad_datagrams: int = 0
     bad_frames: int = 0
     messages_out: int = 0
+    by_kind: dict[str, int] = dataclasses.field(default_factory=dict)
+
+
+REJECT_KINDS = (
+    "prefix",  # not a MAVLink frame start (garbage)
+    "length",  # the length field disagrees with the bytes (too big, too small, truncated)
+    "crc",  # the checksum does not match
+    "incompat_flags",  # an incompatibility flag other than "signed"
+    "signature",  # badly signed, replayed, or unsigned while signing is on (not on the allow-list)
+    "unknown_id",  # a message id this dialect does not know (pymavlink returns these unchecked)
+    "zero_source",  # system or component id 0: not a valid sender
+    "mavlink1",  # a MAVLink 1 frame while signing is on (it cannot be signed: a downgrade)
+    "other",  # anything else pymavlink refused
+)
+"""Why a frame was refused, the keys of :attr:`CodecStats.by_kind`."""
+
+
+def reject_kind(error: str) -> str:
+    """The :data:`REJECT_KINDS` entry of one of pymavlink's error texts."""
+    e = error.lower()
+    for needle, kind in (
+        ("prefix", "prefix"),
+        ("crc", "crc"),
+        ("incompat", "incompat_flags"),
+        ("signature", "signature"),
+        ("length", "length"),
+        ("unpack", "length"),
+    ):
+        if needle in e:
+            return kind
+    return "other"
 
 
 _V2_MARKER = 0xFD
@@ -260,16 +293,47 @@ class MavlinkCodec:
             payload += bytes(size - plen)
         return spec.payload.unpack(payload)
 
+    def _reject(self, kind: str, frames: int = 1) -> None:
+        stats = self.stats
+        stats.bad_frames += frames
+        stats.by_kind[kind] = stats.by_kind.get(kind, 0) + frames
+
+    @staticmethod
+    def _refusal(msg: MAVLinkMessage) -> str | None:
+        """Why a decoded ``msg`` must never be dispatched, or None: an unknown id (pymavlink decodes
+        those without a CRC check), a sender id of 0, an incompatibility flag we do not know (the
+        spec says: drop the frame)."""
+        if isinstance(msg, mavlink2.MAVLink_unknown):
+            return "unknown_id"
+        if msg.get_srcSystem() == 0 or msg.get_srcComponent() == 0:
+            return "zero_source"
+        if msg.get_header().incompat_flags & ~_V2_SIGNED:
+            return "incompat_flags"
+        return None
+
+    def _screen(self, msg: MAVLinkMessage) -> MAVLinkMessage | None:
+        """``msg``, or None (counted) when it must not be dispatched (:meth:`_refusal`)."""
+        kind = self._refusal(msg)
+        if kind is None:
+            return msg
+        self._reject(kind)
+        return None
+
     def decode_frame(self, frame: bytes) -> MAVLinkMessage | None:
-        """One whole MAVLink 2 frame through pymavlink's decoder (CRC, signature); None if undecodable."""
+        """One whole MAVLink 2 frame through pymavlink's decoder (CRC, signature); None if undecodable
+        or not to be dispatched (:meth:`_screen`)."""
         try:
             msg = self._mav.decode(bytearray(frame))
-        except Exception:  # pymavlink raises assorted error types on hostile input
+        except Exception as exc:  # pymavlink raises assorted error types on hostile input
             self.stats.bad_datagrams += 1
-            self.stats.bad_frames += 1
+            self._reject(reject_kind(str(exc)))
+            return None
+        screened = self._screen(msg)
+        if screened is None:
+            self.stats.bad_datagrams += 1
             return None
         self.stats.messages_in += 1
-        return msg
+        return screened
 
     def decode_datagram(self, data: bytes) -> list[MAVLinkMessage]:
         """All valid messages in one datagram, in order; anything undecodable is counted and skipped."""
@@ -281,9 +345,12 @@ class MavlinkCodec:
             # without the byte-stream reassembly of parse_buffer; it still checks CRC and signature
             try:
                 msg = mav.decode(bytearray(data))
-            except Exception:  # pymavlink raises assorted error types on hostile input
+            except Exception as exc:  # pymavlink raises assorted error types on hostile input
                 stats.bad_datagrams += 1
-                stats.bad_frames += 1
+                self._reject(reject_kind(str(exc)))
+                return []
+            if self._screen(msg) is None:
+                stats.bad_datagrams += 1
                 return []
             stats.messages_in += 1
             return [msg]
@@ -292,7 +359,7 @@ class MavlinkCodec:
             frames = split_frames(data)
             if frames is None:
                 stats.bad_datagrams += 1
-                stats.bad_frames += 1
+                self._reject("mavlink1" if data[:1] == b"\xfe" else "prefix")
                 return []
             return [m for m in (self.decode_frame(f) for _, f in frames) if m is not None]
         # one datagram, one parse: a partial frame left by the previous datagram is discarded
@@ -301,21 +368,26 @@ class MavlinkCodec:
         mav.expected_length = HEADER_LEN_V1 + 2
         mav.have_prefix_error = False
         out: list[MAVLinkMessage] = []
-        bad = 0
+        reasons: list[str] = []
         try:
             parsed = mav.parse_buffer(data) or []
-        except Exception:  # pymavlink raises assorted error types on hostile input
+        except Exception as exc:  # pymavlink raises assorted error types on hostile input
             parsed = []
-            bad += 1
+            reasons.append(reject_kind(str(exc)))
         for msg in parsed:
             if isinstance(msg, mavlink2.MAVLink_bad_data):
-                bad += 1
+                reasons.append(reject_kind(str(msg.reason)))
+            elif (kind := self._refusal(msg)) is not None:
+                reasons.append(kind)
             else:
                 out.append(msg)
         if mav.buf_len() > 0:  # a truncated frame at the end of the datagram
-            bad += 1
-        if bad:
+            reasons.append("length")
+        if reasons:
+            # one corrupted stretch of a datagram makes several pieces in pymavlink's parser (a wrong
+            # length leaves the rest unframed, re-synchronised on a stray 0xFD): counted once, by
+            # its first reason
+            self._reject(reasons[0])
             stats.bad_datagrams += 1
-            stats.bad_frames += bad
         stats.messages_in += len(out)
         return out

@@ -80,7 +80,8 @@ class LinkConfig:
 
 _SETUP_SIGNING = 256  # SETUP_SIGNING's message id
 _STATUSTEXT = 253
-STATUSTEXT_PER_S = 10
+STATUSTEXT_PER_S = 10  # sustained STATUSTEXT rate per link
+STATUSTEXT_BURST = 100  # and the burst above it (a ground station's quick series of refused requests)
 
 
 class _Protocol(asyncio.DatagramProtocol):
@@ -109,7 +110,7 @@ class MavlinkUdpLink:
         self.messages_sent = 0
         self.muted = False  # injected MAVLink-signal failure: nothing goes out
         self.statustexts_dropped = 0
-        self._text_tokens = float(STATUSTEXT_PER_S)
+        self._text_tokens = float(STATUSTEXT_BURST)
         self._text_refill_s = time.monotonic()
 
     @property
@@ -163,11 +164,11 @@ class MavlinkUdpLink:
             self._on_message(msg, addr, self)
 
     def _statustext_allowed(self) -> bool:
-        """A token bucket: at most STATUSTEXT_PER_S texts a second (bursts of as many), so that a flood
-        of refused commands cannot turn into a flood of texts."""
+        """A token bucket: at most STATUSTEXT_PER_S texts a second, after a burst of STATUSTEXT_BURST,
+        so that a flood of refused commands cannot turn into a flood of texts."""
         now = time.monotonic()
         self._text_tokens = min(
-            float(STATUSTEXT_PER_S), self._text_tokens + (now - self._text_refill_s) * STATUSTEXT_PER_S
+            float(STATUSTEXT_BURST), self._text_tokens + (now - self._text_refill_s) * STATUSTEXT_PER_S
         )
         self._text_refill_s = now
         if self._text_tokens < 1.0:

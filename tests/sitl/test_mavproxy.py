@@ -15,6 +15,7 @@ Notes on MAVProxy 1.8.75 with a PX4 vehicle (see ../shared/docs/gcs-and-simulato
 
 from __future__ import annotations
 
+import hashlib
 import os
 import re
 import sys
@@ -25,7 +26,7 @@ from pathlib import Path
 
 import pytest
 
-from sitl.supervisor import Child
+from sitl.supervisor import Child, ChildError
 from tests.sitl.procs import start_autopilot, start_plant, wall_client_params
 
 pytestmark = pytest.mark.sitl
@@ -99,8 +100,7 @@ def start_mavproxy(gcs_port: int, tmp_path: Path) -> MavProxy:
     return MavProxy(Child("mavproxy", args, cwd=state, env=env, stdin_pipe=True))
 
 
-@pytest.fixture
-def session(tmp_path: Path) -> Iterator[Session]:
+def _session(tmp_path: Path, *autopilot_args: str) -> Iterator[Session]:
     plant, port = start_plant(tmp_path / "sitl", "--seed", "2")
     procs = [plant]
     mavproxy = None
@@ -113,6 +113,7 @@ def session(tmp_path: Path) -> Iterator[Session]:
             "--api-port",
             "0",
             *wall_client_params(tmp_path / "sitl"),
+            *autopilot_args,
         )
         procs.insert(0, ap)
         _, line = ap.wait_line(r"gcs link on 127\.0\.0\.1:\d+", 60.0)
@@ -126,6 +127,17 @@ def session(tmp_path: Path) -> Iterator[Session]:
             proc.terminate()
         for proc in procs:
             proc.stop(timeout_s=20.0)
+
+
+@pytest.fixture
+def session(tmp_path: Path) -> Iterator[Session]:
+    yield from _session(tmp_path)
+
+
+@pytest.fixture
+def secure_session(tmp_path: Path) -> Iterator[Session]:
+    """The GCS link marked secure (the first SETUP_SIGNING is accepted there), the key kept in a file."""
+    yield from _session(tmp_path, "--secure-link", "gcs", "--signing-key", str(tmp_path / "signing.key"))
 
 
 def connect(mp: MavProxy) -> int:
@@ -209,3 +221,30 @@ def test_arm_disarm_arm(session: Session) -> None:
     _, m, _ = mp.expect(r"< HEARTBEAT \{type : 2, .*base_mode : (\d+),", since, 5.0)
     assert int(m.group(1)) & 128, f"the first HEARTBEAT after the last arm's ACK is disarmed: {m.group(0)}"
     mp.expect(r"^(\S+> )*ARMED$", since, 5.0)
+
+
+def test_signing_setup_then_the_right_key_works_and_a_wrong_one_is_refused(
+    secure_session: Session, tmp_path: Path
+) -> None:
+    """C1/C5 with MAVProxy's ``signing`` module: ``signing setup`` sends SETUP_SIGNING (key = SHA-256 of
+    the passphrase) over the secure GCS link; then commands signed with that key are answered, and the
+    same commands signed with a wrong key get no answer and change nothing; the key file is mode 0600."""
+    mp = secure_session.mavproxy
+    assert connect(mp) > 0
+    mp.command("module load signing", r"Loaded module signing", timeout_s=10.0)
+    mp.command("signing setup correct horse", r"AP: Signing enabled$", timeout_s=10.0)
+    key_file = tmp_path / "signing.key"
+    assert key_file.stat().st_mode & 0o777 == 0o600
+    assert key_file.read_bytes() == hashlib.sha256(b"correct horse").digest()
+    mp.command("arm throttle", r"Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED$", r"^(\S+> )*ARMED$")
+    # a wrong key: the vehicle drops the frames (no ACK) and stays armed
+    mp.send("signing key battery staple")
+    since = mp.send("disarm")
+    with pytest.raises(ChildError, match="no line matching"):
+        mp.expect(r"Got COMMAND_ACK: COMPONENT_ARM_DISARM", since, 3.0)
+    # the right key again: answered
+    mp.send("signing key correct horse")
+    mp.command("disarm", r"Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED$", r"^(\S+> )*DISARMED$")
+    summary_text = secure_session.autopilot.text()
+    assert "correct horse" not in summary_text
+    assert key_file.read_bytes().hex() not in summary_text

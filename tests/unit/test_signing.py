@@ -225,3 +225,63 @@ def test_setup_signing_rules_and_only_signed_heartbeats_keep_the_link() -> None:
     assert commander.gcs_last_us is not None and commander.gcs_last_us != before
     assert setup(bytes(32)) == ["Signing disabled"]
     assert not signing.active
+
+
+# --- the command line: keys, secure links, binding (C5, C8) ------------------------------------------------
+
+
+def _config(*argv: str) -> object:
+    from autopilot.cli import build_parser, config_from_args  # noqa: PLC0415 - the CLI for this group
+
+    return config_from_args(build_parser().parse_args(list(argv)), environ={})
+
+
+def test_cli_binds_loopback_by_default_and_warns_or_refuses_elsewhere_without_a_key(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    from autopilot.cli import CliError  # noqa: PLC0415
+
+    config = _config()
+    assert all(link.bind[0] == "127.0.0.1" for link in config.links)  # type: ignore[attr-defined]
+    with caplog.at_level("WARNING", logger="autopilot"):
+        _config("--bind", "0.0.0.0")
+    assert "without MAVLink signing" in caplog.text
+    with pytest.raises(CliError, match="without a signing key"):
+        _config("--bind", "0.0.0.0", "--require-signing")
+    key = tmp_path / "key"
+    save_key(key, KEY)
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="autopilot"):
+        keyed = _config("--bind", "0.0.0.0", "--require-signing", "--signing-key", str(key))
+    assert "without MAVLink signing" not in caplog.text
+    assert keyed.signing_key == key  # type: ignore[attr-defined]
+    os.chmod(key, 0o644)
+    with pytest.raises(CliError, match="others may read it"):
+        _config("--signing-key", str(key))
+    with pytest.raises(CliError, match="no such link"):
+        _config("--secure-link", "radio")
+    with pytest.raises(CliError, match="not an IP address"):
+        _config("--bind", "localhost")
+    secure = _config("--secure-link", "gcs")
+    assert [link.secure for link in secure.links] == [True, False]  # type: ignore[attr-defined]
+
+
+def test_a_setup_signing_frame_never_reaches_the_tlog(tmp_path: Path) -> None:
+    """C5: the key travels in SETUP_SIGNING; the link's tlog keeps every other datagram but that one."""
+    from autopilot.mavlink.link import LinkConfig, MavlinkUdpLink  # noqa: PLC0415
+
+    tlog = tmp_path / "gcs.tlog"
+    seen: list[str] = []
+    link = MavlinkUdpLink(
+        LinkConfig("gcs", ("127.0.0.1", 0), (), tlog),
+        MavlinkCodec(1, 1),
+        lambda m, a, l: seen.append(m.get_type()),
+    )
+    g = gcs(None)
+    link.on_datagram(heartbeat(g), ("127.0.0.1", 14550))
+    link.on_datagram(g.encode(g.mav.setup_signing_encode(1, 1, list(KEY), 0)), ("127.0.0.1", 14550))
+    link.close()
+    assert seen == ["HEARTBEAT", "SETUP_SIGNING"]
+    data = tlog.read_bytes()
+    assert KEY not in data
+    assert len(data) == 8 + len(heartbeat(gcs(None)))  # one record: 8-byte timestamp + the heartbeat

@@ -1,0 +1,161 @@
+#!/usr/bin/env python3
+"""Benchmark of a MAVLink flood against a flying vehicle (matrix A7), with a quiet run side by side.
+
+    python tools/bench_flood.py [--seconds S] [--speed-factor F]
+
+Each run starts the real plant and autopilot (real time by default, so lateness is wall-clock
+lateness), takes off with the script ``0:0,0,5`` and keeps a ground station's 1 Hz HEARTBEAT on the GCS
+link. The flood run then sends, for S seconds each, valid HEARTBEATs from foreign system ids (other
+vehicles, type quadrotor) as fast as one loopback socket goes, and then COMMAND_LONGs (ARM with
+param1 = 7, which is refused: an answer and a STATUSTEXT each) at 1000/s; the quiet run sends nothing
+but the heartbeat. Printed side by side: the control loop's lateness (p50, p99, max [µs]) and overruns
+from the autopilot's summary, the flood rates, the COMMAND_ACKs per command (exactly one is right),
+the STATUSTEXTs per second the ground station received during the command flood (the link allows 10/s
+after a burst of 100), whether a failsafe acted (it must not), and the autopilot's RSS growth [MB].
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import random
+import socket
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from pymavlink.dialects.v20 import common as m2
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from autopilot.mavlink.codec import MavlinkCodec  # noqa: E402
+from sitl.supervisor import Child, children, python_command  # noqa: E402
+
+
+@dataclass
+class Outcome:
+    """What one run measured."""
+
+    loop: dict[str, float]
+    heartbeats_per_s: float
+    commands_sent: int
+    acks: int
+    texts_per_s_max: int
+    failsafe: bool
+    rss_growth_mb: float
+
+
+def _rss_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024.0
+    return 0.0
+
+
+def one_run(work: Path, seconds: float, flood: bool, speed_factor: float) -> Outcome:
+    """A run with (``flood``) or without the flood."""
+    with children() as kids:
+        plant_cmd = python_command("sitl.cli", "plant", "--port", "0", "--speed-factor", f"{speed_factor:g}")
+        plant = Child("plant", plant_cmd, cwd=REPO)
+        kids.append(plant)
+        _, line = plant.wait_line(r"^plant listening on 127\.0\.0\.1:\d+$", 60.0, stream="out")
+        clock = "wall" if speed_factor > 0 else "lockstep"
+        ap_cmd = python_command(
+            "autopilot.cli", "--sim", line.removeprefix("plant listening on "), "--script", "0:0,0,5",
+            "--clock", clock, "--gcs-port", "0", "--api-port", "0", "--log-dir", str(work), "--no-tlog",
+        )  # fmt: skip
+        autopilot = Child("autopilot", ap_cmd, cwd=REPO)
+        kids.append(autopilot)
+        _, gcs_line = autopilot.wait_line(r"gcs link on 127\.0\.0\.1:\d+", 60.0)
+        port = int(gcs_line.split("gcs link on 127.0.0.1:")[1].split(",")[0])
+        autopilot.wait_line(r"status t=\S+ s armed pos_enu=\(\S+, \S+, [34]\.", 60.0)
+        gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        gcs.bind(("127.0.0.1", 0))
+        gcs.setblocking(False)
+        to = ("127.0.0.1", port)
+        me = MavlinkCodec(255, 190)
+        hb = me.encode(me.mav.heartbeat_encode(m2.MAV_TYPE_GCS, m2.MAV_AUTOPILOT_INVALID, 0, 0, 0))
+        rss0 = _rss_mb(autopilot.pid)
+        rng = random.Random(1)
+        others = [MavlinkCodec(s, 1) for s in rng.sample(range(2, 250), 50)]
+        foreign = [
+            o.encode(o.mav.heartbeat_encode(m2.MAV_TYPE_QUADROTOR, m2.MAV_AUTOPILOT_PX4, 0, 0, 4))
+            for o in others
+        ]
+        acks = texts = sent_hb = sent_cmd = 0
+        texts_by_s: dict[int, int] = {}
+        last_hb = 0.0
+        t0 = time.monotonic()
+        while (now := time.monotonic()) - t0 < 2 * seconds:
+            if now - last_hb >= 1.0:
+                gcs.sendto(hb, to)
+                last_hb = now
+            if flood and now - t0 < seconds:
+                for _ in range(50):
+                    gcs.sendto(foreign[sent_hb % len(foreign)], to)
+                    sent_hb += 1
+            elif flood and sent_cmd < (now - t0 - seconds) * 1000:
+                msg = me.mav.command_long_encode(
+                    1, 1, m2.MAV_CMD_COMPONENT_ARM_DISARM, 0, 7, 0, 0, 0, 0, 0, sent_cmd
+                )
+                gcs.sendto(me.encode(msg), to)
+                sent_cmd += 1
+            else:
+                time.sleep(0.0005)
+            while True:
+                try:
+                    data = gcs.recv(65535)
+                except BlockingIOError:
+                    break
+                for msg in me.decode_datagram(data):
+                    kind = msg.get_type()
+                    if kind == "COMMAND_ACK" and msg.command == m2.MAV_CMD_COMPONENT_ARM_DISARM:
+                        acks += 1
+                    elif kind == "STATUSTEXT":
+                        texts += 1
+                        second = int(time.monotonic() - t0)
+                        texts_by_s[second] = texts_by_s.get(second, 0) + 1
+        rss1 = _rss_mb(autopilot.pid)
+        autopilot.terminate()
+        autopilot.exit_code(30.0)
+        log = autopilot.text()
+    summary = json.loads((work / "summary.json").read_text(encoding="utf-8"))
+    lh = summary["loop_health"]
+    return Outcome(
+        loop={k: lh[k] for k in ("late_p50_us", "late_p99_us", "late_max_us", "overruns", "ticks")},
+        heartbeats_per_s=sent_hb / seconds,
+        commands_sent=sent_cmd,
+        acks=acks,
+        texts_per_s_max=max((n for s, n in texts_by_s.items() if s >= seconds + 1), default=0),
+        failsafe="Failsafe:" in log,
+        rss_growth_mb=rss1 - rss0,
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=10.0, help="length of each flood phase (default 10)")
+    ap.add_argument("--speed-factor", type=float, default=1.0, help="1 real time (default), 0 lockstep")
+    args = ap.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix="flood-") as tmp:
+        quiet = one_run(Path(tmp) / "quiet", args.seconds, False, args.speed_factor)
+        flood = one_run(Path(tmp) / "flood", args.seconds, True, args.speed_factor)
+    print(f"{'':26}{'quiet':>12}{'flood':>12}")
+    for key in ("late_p50_us", "late_p99_us", "late_max_us", "overruns", "ticks"):
+        print(f"{key:26}{quiet.loop[key]:>12.0f}{flood.loop[key]:>12.0f}")
+    print(f"{'foreign HEARTBEAT/s':26}{'':>12}{flood.heartbeats_per_s:>12.0f}")
+    print(f"{'COMMAND_LONG sent':26}{'':>12}{flood.commands_sent:>12}")
+    print(f"{'COMMAND_ACK received':26}{'':>12}{flood.acks:>12}")
+    print(f"{'STATUSTEXT/s (max)':26}{'':>12}{flood.texts_per_s_max:>12}")
+    print(f"{'failsafe':26}{quiet.failsafe!s:>12}{flood.failsafe!s:>12}")
+    print(f"{'RSS growth MB':26}{quiet.rss_growth_mb:>12.1f}{flood.rss_growth_mb:>12.1f}")
+    ok = flood.acks == flood.commands_sent and not flood.failsafe and flood.texts_per_s_max <= 10
+    print("OK" if ok else "FAILED")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
