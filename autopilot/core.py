@@ -191,11 +191,12 @@ class FlightCore:
         self.sensors_ok = False
         self.simulator_lost = self.navigator.armed
 
-    def health(self, now_us: int) -> Health:
-        """What the commander's checks read of this core's inputs at ``now_us`` [µs]."""
+    def health(self, now_us: int) -> Health:  # noqa: ARG002 - the period's time; GNSS age is on the samples'
+        """What the commander's checks read of this core's inputs (GNSS age on the samples' timeline,
+        which the wall-clock loop's ``now_us`` is not)."""
         self.simulator_lost = self.simulator_lost and self.navigator.armed
         fix, timeout_us = self._last_fix_us, self.params.get("EKF2_NOAID_TOUT")
-        ok = self.ground_truth or (fix is not None and now_us - fix <= timeout_us)
+        ok = self.ground_truth or (fix is not None and self.sensor_time_us - fix <= timeout_us)
         return Health(
             self.sensors_ok, self.simulator_lost, ok, True, self.battery.remaining, self.loop_overrun
         )

@@ -95,10 +95,10 @@ def sys_status(codec: MavlinkCodec, s: TelemetrySnapshot) -> MAVLinkMessage:
     present |= m2.MAV_SYS_STATUS_PREARM_CHECK  # PX4 always reports the check; healthy = would arm
     if s.prearm_ok:
         health |= m2.MAV_SYS_STATUS_PREARM_CHECK
-    if s.fence_enabled:  # MAVProxy reads "fence breach" from a present, enabled, unhealthy bit
+    if s.fence_enabled:
         present |= m2.MAV_SYS_STATUS_GEOFENCE
-        if not s.fence_breached:
-            health |= m2.MAV_SYS_STATUS_GEOFENCE
+    if not s.fence_breached:  # MAVProxy says "fence breach" when the health bit is clear, fence or not
+        health |= m2.MAV_SYS_STATUS_GEOFENCE
     load = min(1000, round(10.0 * s.loop.late_p99_us / max(1.0, s.loop.period_us) * 100.0))
     return codec.mav.sys_status_encode(
         present, present, health, load, round(s.battery_voltage_v * 1000.0), -1,

@@ -64,6 +64,14 @@ class _LongAction:
     next_us: int = 0
 
 
+_TOOK_EFFECT = (m2.MAV_RESULT_ACCEPTED, m2.MAV_RESULT_IN_PROGRESS)
+
+
+def _took_effect(out: list[Outgoing]) -> bool:
+    """The answers hold an ACCEPTED or IN_PROGRESS COMMAND_ACK (the command acted)."""
+    return any(o.msg.get_type() == "COMMAND_ACK" and o.msg.result in _TOOK_EFFECT for o in out)
+
+
 def _ignore(_flag: bool) -> None:
     """What a failure hook does until the process attaches the real one."""
 
@@ -215,7 +223,12 @@ class VehicleService:
         for k in [k for k, (t, _) in self._recent.items() if now_s - t > _DEDUPE_S or now_s < t]:
             del self._recent[k]
         cached = self._recent.get(key)
-        repeatable = msg.command in _REPEATABLE_REQUESTS and getattr(msg, "confirmation", 0) == 0
+        first_try = getattr(msg, "confirmation", 0) == 0
+        repeatable = msg.command in _REPEATABLE_REQUESTS and first_try
+        # a refusal changed nothing: the same command sent anew (confirmation 0, not a retransmission)
+        # is tried again, as the cause may be gone (SYS_FAILURE_EN set, the vehicle landed …)
+        if cached is not None and first_try and not _took_effect(cached[1]):
+            cached = None
         if cached is not None and self._last_key.get(origin) == key and not repeatable:
             # a retransmit repeats the sender's latest command: the same answer, no second run
             running = self._long.get(origin)

@@ -25,7 +25,10 @@ pytestmark = pytest.mark.sitl
 
 @pytest.fixture
 def sitl(tmp_path: Path) -> Iterator[Sitl]:
-    vehicle = start_vehicle(tmp_path, "x", seed=4)
+    # MAVSDK's Failure plugin reads SYS_FAILURE_EN once, when it connects (and then refuses locally with
+    # DISABLED), so it is set at start, as PX4 users set it before flying; the refusal when it is 0 is
+    # tests/unit/test_command_handlers.py's (DENIED on the wire)
+    vehicle = start_vehicle(tmp_path, "x", seed=4, params={"SYS_FAILURE_EN": 1})
     try:
         yield vehicle
     finally:
@@ -40,11 +43,7 @@ async def test_gps_failure_lands_and_disarms_and_arming_is_refused_after(sitl: S
         system = await connect(sitl, mavsdk)
         telemetry, action = TelemetryAsync(system), ActionAsync(system)
         failure, param = FailureAsync(system), ParamAsync(system)
-        # refused until enabled, as PX4 refuses it
-        with pytest.raises(FailureError) as refused:
-            await failure.inject(FailureUnit.SENSOR_GPS, FailureType.OFF, 0)
-        assert refused.value._result.result is FailureResult.DENIED
-        await param.set_param_int("SYS_FAILURE_EN", 1)
+        assert await param.get_param_int("SYS_FAILURE_EN") == 1
         await action.set_takeoff_altitude(10.0)
         await action.arm()
         await action.takeoff()
@@ -56,11 +55,14 @@ async def test_gps_failure_lands_and_disarms_and_arming_is_refused_after(sitl: S
         assert not health.is_global_position_ok
         with pytest.raises(ActionError) as denied:
             await action.arm()
-        assert denied.value._result.result is ActionResult.COMMAND_DENIED  # TEMPORARILY_REJECTED
+        assert _result(denied.value) is ActionResult.COMMAND_DENIED  # TEMPORARILY_REJECTED
     stop_pair(sitl.autopilot, sitl.plant)
     # the plant applied the failure (its summary) and the truth shows the landing
-    assert read_json(sitl.out_dir / "plant.json")["faults"][0][:2] == ["GPS", "OFF"]
+    fault = read_json(sitl.out_dir / "plant.json")["faults"][0]
+    assert fault[:2] == ["GPS", "OFF"]
     lost = _sim_time(sitl, "Failsafe: position lost: land")
+    # EKF2_NOAID_TOUT (5 s) after the last fix before the failure (fixes at 10 Hz), to a position period
+    assert 4.9 <= lost - fault[3] <= 5.0 + 0.02, lost - fault[3]
     landed = _sim_time(sitl, "Landed")
     truth = read_csv(sitl.out_dir / "truth.csv")
     t, z, vz = truth["time_us"], truth["z_enu_m"], truth["vz_enu_m_s"]
@@ -73,9 +75,15 @@ async def test_gps_failure_lands_and_disarms_and_arming_is_refused_after(sitl: S
         truth["x_enu_m"][touch] - truth["x_enu_m"][0], truth["y_enu_m"][touch] - truth["y_enu_m"][0]
     )
     print(
-        f"GPS lost: landing at {lost:.1f} s, disarmed {landed - lost:.1f} s later, "
-        f"touchdown {touchdown_m_s:.2f} m/s, {drift:.1f} m from home"
+        f"GPS off at {fault[3]:.2f} s, landing {lost - fault[3]:.2f} s later, "
+        f"disarmed {landed - lost:.1f} s after, touchdown {touchdown_m_s:.2f} m/s, {drift:.1f} m from home"
     )
+
+
+def _result(error: Exception) -> object:
+    """The result enum a MAVSDK error carries (4.x: ``error.result``, an enum or an object holding it)."""
+    result = getattr(error, "result", None)
+    return getattr(result, "result", result)
 
 
 def _sim_time(sitl: Sitl, event: str) -> float:
@@ -90,13 +98,12 @@ async def test_motor_and_unsupported_failures(sitl: Sitl) -> None:
     config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     async with Mavsdk(config) as mavsdk:
         system = await connect(sitl, mavsdk)
-        failure, param = FailureAsync(system), ParamAsync(system)
-        await param.set_param_int("SYS_FAILURE_EN", 1)
+        failure = FailureAsync(system)
         await failure.inject(FailureUnit.SYSTEM_MOTOR, FailureType.OFF, 3)
         await failure.inject(FailureUnit.SYSTEM_MOTOR, FailureType.OK, 0)
         with pytest.raises(FailureError) as unsupported:
             await failure.inject(FailureUnit.SENSOR_AIRSPEED, FailureType.OFF, 0)
-        assert unsupported.value._result.result is FailureResult.UNSUPPORTED
+        assert _result(unsupported.value) is FailureResult.UNSUPPORTED
     stop_pair(sitl.autopilot, sitl.plant)
     faults = read_json(sitl.out_dir / "plant.json")["faults"]
     assert [f[:3] for f in faults] == [["MOTOR", "OFF", 3], ["MOTOR", "OK", 0]]

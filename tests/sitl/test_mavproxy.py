@@ -230,21 +230,20 @@ def test_signing_setup_then_the_right_key_works_and_a_wrong_one_is_refused(
     the passphrase) over the secure GCS link; then commands signed with that key are answered, and the
     same commands signed with a wrong key get no answer and change nothing; the key file is mode 0600."""
     mp = secure_session.mavproxy
-    assert connect(mp) > 0
-    mp.command("module load signing", r"Loaded module signing", timeout_s=10.0)
-    mp.command("signing setup correct horse", r"AP: Signing enabled$", timeout_s=10.0)
+    assert connect(mp) > 0  # (MAVProxy loads its signing module by default)
+    mp.command("signing setup correcthorse", r"AP: Signing enabled$", timeout_s=10.0)
     key_file = tmp_path / "signing.key"
     assert key_file.stat().st_mode & 0o777 == 0o600
-    assert key_file.read_bytes() == hashlib.sha256(b"correct horse").digest()
+    assert key_file.read_bytes() == hashlib.sha256(b"correcthorse").digest()
     mp.command("arm throttle", r"Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED$", r"^(\S+> )*ARMED$")
     # a wrong key: the vehicle drops the frames (no ACK) and stays armed
-    mp.send("signing key battery staple")
+    mp.send("signing key batterystaple")
     since = mp.send("disarm")
     with pytest.raises(ChildError, match="no line matching"):
         mp.expect(r"Got COMMAND_ACK: COMPONENT_ARM_DISARM", since, 3.0)
     # the right key again: answered
-    mp.send("signing key correct horse")
+    mp.send("signing key correcthorse")
     mp.command("disarm", r"Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED$", r"^(\S+> )*DISARMED$")
     summary_text = secure_session.autopilot.text()
-    assert "correct horse" not in summary_text
+    assert "correcthorse" not in summary_text
     assert key_file.read_bytes().hex() not in summary_text

@@ -32,11 +32,14 @@ class Sitl:
     out_dir: Path
 
 
-def start_vehicle(out_dir: Path, frame: str, seed: int = 2) -> Sitl:
+def start_vehicle(out_dir: Path, frame: str, seed: int = 2, params: dict[str, float] | None = None) -> Sitl:
+    """Plant and autopilot for a wall-clock client, with ``params`` on top of :func:`wall_client_params`."""
     plant, port = start_plant(out_dir, "--seed", str(seed), frame=frame)
-    ap = start_autopilot(
-        port, out_dir, "--gcs-port", "0", "--api-port", "0", *wall_client_params(out_dir), frame=frame
-    )
+    wall = wall_client_params(out_dir)
+    if params:
+        path = Path(wall[1])
+        path.write_text(path.read_text(encoding="utf-8") + "".join(f"{k} = {v}\n" for k, v in params.items()))
+    ap = start_autopilot(port, out_dir, "--gcs-port", "0", "--api-port", "0", *wall, frame=frame)
     _, line = ap.wait_line(r"api link on 127\.0\.0\.1:\d+", 60.0)
     api_port = int(line.split("api link on 127.0.0.1:")[1].split(",")[0])
     return Sitl(plant, ap, api_port, out_dir)
