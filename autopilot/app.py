@@ -137,8 +137,12 @@ class FlightController:
         """The vehicle as telemetry reports it now."""
         now_wall = time.monotonic()
         if now_wall - self._loop_report_wall_s > 1.0:  # the histogram's percentiles cost: once a second
-            self._loop_report = self.health.report()
+            last, self._loop_report = self._loop_report, self.health.report()
             self._loop_report_wall_s = now_wall
+            # on the wall clock, over 10 % of last second's ticks late by a period (the loop cannot keep
+            # up, PX4's COM_CPU_MAX analogue): a warning, and no arming
+            ticks, late = self._loop_report.ticks - last.ticks, self._loop_report.overruns - last.overruns
+            self.core.loop_overrun = not self.config.lockstep and ticks > 0 and late > 0.1 * ticks
         return snapshot_of(
             self.core, now_us=self.clock.now_us(), sim_healthy=self.sim.healthy, loop=self._loop_report
         )
