@@ -74,6 +74,7 @@ def one_run(work: Path, seconds: float, flood: bool, speed_factor: float) -> Out
         autopilot.wait_line(r"status t=\S+ s armed pos_enu=\(\S+, \S+, [34]\.", 60.0)
         gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         gcs.bind(("127.0.0.1", 0))
+        gcs.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
         gcs.setblocking(False)
         to = ("127.0.0.1", port)
         me = MavlinkCodec(255, 190)
@@ -89,7 +90,7 @@ def one_run(work: Path, seconds: float, flood: bool, speed_factor: float) -> Out
         texts_by_s: dict[int, int] = {}
         last_hb = 0.0
         t0 = time.monotonic()
-        while (now := time.monotonic()) - t0 < 2 * seconds:
+        while (now := time.monotonic()) - t0 < 2 * seconds + 1.0:  # 1 s more for the last answers
             if now - last_hb >= 1.0:
                 gcs.sendto(hb, to)
                 last_hb = now
@@ -97,7 +98,7 @@ def one_run(work: Path, seconds: float, flood: bool, speed_factor: float) -> Out
                 for _ in range(50):
                     gcs.sendto(foreign[sent_hb % len(foreign)], to)
                     sent_hb += 1
-            elif flood and sent_cmd < (now - t0 - seconds) * 1000:
+            elif flood and now - t0 < 2 * seconds and sent_cmd < (now - t0 - seconds) * 1000:
                 msg = me.mav.command_long_encode(
                     1, 1, m2.MAV_CMD_COMPONENT_ARM_DISARM, 0, 7, 0, 0, 0, 0, 0, sent_cmd
                 )
