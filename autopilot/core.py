@@ -109,7 +109,6 @@ class FlightCore:
         self.simulator_lost = False  # lost while armed: latched until disarmed (the failsafe lands)
         self.loop_overrun = False  # the loop's owner says it overruns (a warning; arming refused)
         self._last_fix_us: int | None = None  # time of the last 3D GNSS fix [µs]
-        self.events: list[str] = []  # the core's own events, published with the navigator's
         self.output_faults = 0  # periods whose outputs were not finite in [0, 1] (stopped instead)
         self.row_sink: RowSink | None = None
         self.t0_us: int | None = None  # time of the first sample of the current timeline
@@ -157,9 +156,8 @@ class FlightCore:
             self.t0_us = t_us
             self._truth_origin = self._truth_frame = None
             self._last_fix_us = None
-            if self.navigator.armed:  # no resuming on a new timeline: arming again is the operator's
-                self.navigator.commander.disarm(t_us, force=True)
-                self.events.append("Disarmed: simulator restarted")
+            # no resuming on a new timeline: arming again is the operator's
+            self.navigator.commander.disarm_for("Disarmed: simulator restarted")
         self.sensors_ok = True
         if imu is not None:
             self.estimator.propagate_imu(imu)
@@ -283,6 +281,11 @@ class FlightCore:
         """The navigator half: modes, commands and the trajectory setpoint (``_nav_out``)."""
         dt = self._dt_s(now_us, self._last_nav_us)
         self._last_nav_us = now_us
+        if state is not None and not all(
+            map(math.isfinite, (*state.pos_enu_m, *state.vel_enu_m_s, *state.q_enu_flu))
+        ):
+            log.error("state not finite: the navigator has no state to fly on")  # the cascade refuses it too
+            state = None
         if self.script is not None:
             feed_script(self.script, self.navigator, self.t0_us, now_us, state)
         spec = self.att_sp.thrust_acc_enu_m_s2[2] if self.att_sp is not None else 0.0
@@ -291,10 +294,6 @@ class FlightCore:
         out = nav.update(now_us, state, dt, spec / _G)
         self._nav_out = out
         self.battery.update(dt, armed=out.armed)
-        if self.events:
-            events = (*self.events, *out.events)
-            self.events.clear()
-            return events
         return out.events
 
     def _position_law(self, now_us: int, state: VehicleState | None) -> None:

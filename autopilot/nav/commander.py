@@ -177,6 +177,11 @@ class Commander:
             self._params, self.conditions(now_us), has_state=state is not None, has_home=self.home is not None
         )
 
+    def disarm_for(self, reason: str) -> None:
+        """Disarm at once, whatever the landed state, with ``reason`` as the event (a new timeline)."""
+        if self.armed:
+            self._disarm(reason)
+
     def terminate(self) -> None:
         """Flight termination: motors off at once, and no arming again until a reboot."""
         self.terminated = True

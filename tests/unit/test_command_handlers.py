@@ -470,3 +470,25 @@ def test_an_unknown_command_is_unsupported(bench: VehicleBench) -> None:
     assert types(replies) == ["COMMAND_ACK"]
     assert replies[0][0].result == UNSUPPORTED
     assert (replies[0][0].target_system, replies[0][0].target_component) == GCS_IDS
+
+
+# --- the simulator restarting (matrix E2) -------------------------------------------------------------------
+
+
+def test_a_simulator_restart_disarms_and_says_so(flying: VehicleBench) -> None:
+    """Time going back in the samples is a new simulator timeline: no resuming from stale state, the
+    vehicle disarms (arming again is the operator's), with a STATUSTEXT-bound event."""
+    assert flying.nav.armed
+    flying.sim_us = 1_000_000  # back before the flight: the plant restarted
+    events = flying.periods(10)
+    assert "Disarmed: simulator restarted" in events
+    assert not flying.nav.armed
+    assert flying.core.rotor_norm == (0.0, 0.0, 0.0, 0.0)
+
+
+def test_a_non_finite_state_stops_the_motors_instead_of_crashing(flying: VehicleBench) -> None:
+    """A NaN in the state (a diverged estimate, a bad truth) reaches no law: the cascade refuses it and
+    the navigator, whose land detector refuses non-finite input, gets no state; the rotors stop."""
+    flying.put(flying.pos, vel=(math.nan, 0.0, 0.0))
+    flying.periods(10)
+    assert flying.core.rotor_norm == (0.0, 0.0, 0.0, 0.0)
