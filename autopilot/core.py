@@ -42,6 +42,7 @@ from autopilot.messages import (
     TrajectorySetpoint,
     VehicleState,
 )
+from autopilot.nav.feasibility import fence_check
 from autopilot.nav.mission import MissionStore
 from autopilot.nav.mission_executor import MissionExecutor
 from autopilot.nav.navigator import Navigator
@@ -103,7 +104,9 @@ class FlightCore:
         self.mission_store = MissionStore()
         self.executor = MissionExecutor(self.mission_store, params, self.to_local, self.home_amsl)
         self.navigator.attach_mission(self.executor)
-        self.navigator.commander.load_fence = lambda fence: fence.load(self.mission_store, self.to_local)
+        commander = self.navigator.commander
+        commander.load_fence = lambda fence: fence.load(self.mission_store, self.to_local)
+        self.mission_store.feasible = fence_check(commander, self.to_local, self.home_amsl, params)
         self.battery = SimBattery(params)
         self.sensors_ok = True  # False from the simulator watchdog's alarm to the next sample
         self.simulator_lost = False  # lost while armed: latched until disarmed (the failsafe lands)
@@ -141,8 +144,7 @@ class FlightCore:
     def on_sensor(
         self, t_us: int, imu: ImuSample | None, mag: MagSample | None, baro: BaroSample | None
     ) -> bool:
-        """A sensor sample of time ``t_us`` [µs]. Returns True when its time went back: the simulator
-        restarted, and the core began a new timeline (new estimate, fresh integrators)."""
+        """A sensor sample of time ``t_us`` [µs]. True: time went back (simulator restart, new timeline)."""
         self._catch_up()  # the previous sample's deferred work, if the period has not run it yet
         restarted = self.t0_us is not None and t_us < self.sensor_time_us
         if restarted:

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import BinaryIO
 
 from autopilot.mavlink.codec import MavlinkCodec, MAVLinkMessage
+from autopilot.mavlink.ratelimit import TokenBucket
 from autopilot.mavlink.service import Address
 
 log = logging.getLogger("autopilot.link")
@@ -110,8 +111,8 @@ class MavlinkUdpLink:
         self.messages_sent = 0
         self.muted = False  # injected MAVLink-signal failure: nothing goes out
         self.statustexts_dropped = 0
-        self._text_tokens = float(STATUSTEXT_BURST)
-        self._text_refill_s = time.monotonic()
+        # so that a flood of refused commands cannot turn into a flood of texts
+        self._texts = TokenBucket(STATUSTEXT_PER_S, STATUSTEXT_BURST)
 
     @property
     def peers(self) -> tuple[Address, ...]:
@@ -163,25 +164,12 @@ class MavlinkUdpLink:
         for msg in msgs:
             self._on_message(msg, addr, self)
 
-    def _statustext_allowed(self) -> bool:
-        """A token bucket: at most STATUSTEXT_PER_S texts a second, after a burst of STATUSTEXT_BURST,
-        so that a flood of refused commands cannot turn into a flood of texts."""
-        now = time.monotonic()
-        self._text_tokens = min(
-            float(STATUSTEXT_BURST), self._text_tokens + (now - self._text_refill_s) * STATUSTEXT_PER_S
-        )
-        self._text_refill_s = now
-        if self._text_tokens < 1.0:
-            return False
-        self._text_tokens -= 1.0
-        return True
-
     def send(self, msg: MAVLinkMessage, to: Address | None = None) -> None:
         """Send to one peer, or (``to`` None) to every peer heard from and every output."""
         transport = self._transport
         if transport is None or self.muted:
             return
-        if msg.get_msgId() == _STATUSTEXT and not self._statustext_allowed():
+        if msg.get_msgId() == _STATUSTEXT and not self._texts.allow(time.monotonic()):
             self.statustexts_dropped += 1
             return
         frame = self.codec.encode(msg)

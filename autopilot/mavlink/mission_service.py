@@ -39,7 +39,7 @@ Other messages:
 Targeting: only messages with ``target_system`` = ours and ``target_component`` ours or 0 are handled
 (PX4 also accepts ``MAV_COMP_ID_MISSIONPLANNER`` 190, a legacy no current client uses). Replies go to
 the address the request came from; MISSION_CURRENT, MISSION_ITEM_REACHED and STATUSTEXT go to every
-peer. STATUSTEXTs from this service are limited to 10 per second.
+peer. STATUSTEXT is rate-limited where it leaves, on each link (10 a second after a burst of 100).
 """
 
 from __future__ import annotations
@@ -67,7 +67,6 @@ NO_MISSION_TOTAL = 0xFFFF
 """``MISSION_CURRENT.total`` when no mission is stored (common.xml: "UINT16_MAX if no mission")."""
 
 _STATUSTEXT_LEN = 50  # STATUSTEXT.text is char[50]
-_STATUSTEXT_MIN_GAP_US = 100_000  # at most 10 STATUSTEXT/s from this service (safety A7)
 
 
 class MissionService:
@@ -91,7 +90,6 @@ class MissionService:
         "_mission_mode",
         "_mission_state",
         "_next_current_us",
-        "_next_statustext_us",
         "_on_mission_changed",
         "_on_plan_changed",
         "_store",
@@ -157,7 +155,6 @@ class MissionService:
         self._mission_state = MissionState.NOT_STARTED
         self._mission_mode = 0
         self._next_current_us: int | None = None  # None: the first poll sends MISSION_CURRENT
-        self._next_statustext_us: int | None = None
         self._handlers: dict[int, _Handler] = {
             mavlink2.MAVLINK_MSG_ID_MISSION_COUNT: self._uploads.count,
             mavlink2.MAVLINK_MSG_ID_MISSION_ITEM_INT: self._uploads.item,
@@ -250,12 +247,12 @@ class MissionService:
         return Outgoing(msg, address)
 
     def _statustext(
-        self, now_us: int, text: str, severity: int = mavlink2.MAV_SEVERITY_WARNING
+        self,
+        now_us: int,  # noqa: ARG002 - the StatusText signature the upload calls with
+        text: str,
+        severity: int = mavlink2.MAV_SEVERITY_WARNING,
     ) -> list[Outgoing]:
-        """One STATUSTEXT for every peer, or none when the last one left less than 100 ms ago."""
-        if self._next_statustext_us is not None and now_us < self._next_statustext_us:
-            return []
-        self._next_statustext_us = now_us + _STATUSTEXT_MIN_GAP_US
+        """One STATUSTEXT for every peer (each link limits the rate of STATUSTEXT it sends)."""
         raw = text.encode("ascii", errors="replace")[:_STATUSTEXT_LEN]
         return [Outgoing(self._codec.mav.statustext_encode(severity, raw), None)]
 

@@ -8,7 +8,7 @@ both are re-exported here, where the rest of the code imports them from.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Sequence
 
 from autopilot.nav.mission_checks import validate_item, validate_plan
 from autopilot.nav.mission_model import (
@@ -60,6 +60,10 @@ __all__ = [
 ]
 
 
+def _always_feasible(_mission_type: int, _items: Sequence[MissionItem]) -> None:
+    return None
+
+
 class PlanRejectedError(ValueError):
     """Raised by :meth:`MissionStore.replace` for a plan :func:`validate_plan` refuses."""
 
@@ -80,9 +84,12 @@ class MissionStore:
     progress, the executor) keeps a consistent snapshot even while a new plan is stored.
     """
 
-    __slots__ = ("_current_seq", "_generations", "_plans")
+    __slots__ = ("_current_seq", "_generations", "_plans", "feasible")
 
     def __init__(self) -> None:
+        self.feasible: Callable[[int, Sequence[MissionItem]], Rejection | None] = _always_feasible
+        """A check of the vehicle's own (the geofence: :mod:`autopilot.nav.feasibility`), after
+        :func:`validate_plan`; its rejection refuses the plan the same way."""
         self._plans: dict[int, tuple[MissionItem, ...]] = dict.fromkeys(PLAN_TYPES, ())
         self._generations: dict[int, int] = dict.fromkeys(PLAN_TYPES, 0)
         self._current_seq = 0
@@ -114,7 +121,7 @@ class MissionStore:
         """
         plan_type = self._plan_type(mission_type)
         plan = tuple(items)
-        rejection = validate_plan(plan_type, plan)
+        rejection = validate_plan(plan_type, plan) or self.feasible(plan_type, plan)
         if rejection is not None:
             raise PlanRejectedError(rejection)
         self._plans[plan_type] = plan

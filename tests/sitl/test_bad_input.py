@@ -689,6 +689,54 @@ def test_mission_upload_with_a_bad_item_is_refused_and_the_old_mission_kept(
     sitl.assert_unchanged()
 
 
+def _upload(gcs: Gcs, mission_type: int, items: list[MAVLinkMessage]) -> tuple[MAVLinkMessage, Reply]:
+    """Upload ``items`` as the ``mission_type`` plan: the MISSION_ACK that ends it, and the last reply
+    (its STATUSTEXTs say why a plan was refused)."""
+    reply = mission_reply(gcs, gcs.mav.mission_count_encode(*VEHICLE, len(items), mission_type))
+    for item in items:
+        assert one(reply, "MISSION_REQUEST_INT").seq == item.seq
+        last = Reply(gcs.exchange(item))
+        reply = [m for m in last.msgs if m.get_type().startswith("MISSION_")]
+    return one([m for m in reply if m.get_type() == "MISSION_ACK"], "MISSION_ACK"), last
+
+
+def test_mission_leaving_the_geofence_is_refused_at_upload(sitl: Sitl) -> None:
+    # safety-and-security.md A6 (PX4's mission feasibility check): a waypoint outside the fence ends the
+    # upload with INVALID_PARAM5_X, or above GF_MAX_VER_DIST with INVALID_PARAM7; the old mission stays
+    gcs, lat, lon = sitl.gcs, sitl.lat_e7, sitl.lon_e7
+    circle = gcs.mav.mission_item_int_encode(
+        *VEHICLE, 0, m2.MAV_FRAME_GLOBAL, m2.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, 0, 1,
+        100.0, 0.0, 0.0, 0.0, lat, lon, 0.0, m2.MAV_MISSION_TYPE_FENCE,
+    )  # fmt: skip
+    fence, _ = _upload(gcs, m2.MAV_MISSION_TYPE_FENCE, [circle])
+    assert fence.type == m2.MAV_MISSION_ACCEPTED, ack_name(fence)
+    old_ver = gcs.param("GF_MAX_VER_DIST")
+    try:
+        # 0.0018° of latitude is 200 m north, beyond the 100 m circle around the vehicle
+        ack, reply = _upload(gcs, 0, [waypoint(gcs, 0, lat + 2000, lon), waypoint(gcs, 1, lat + 18_000, lon)])
+        assert ack.type == m2.MAV_MISSION_INVALID_PARAM5_X, ack_name(ack)
+        assert any("item 1 outside the fence" in t for t in reply.texts), reply.texts
+        assert download(gcs) == sitl.mission
+        # inside the circle, but 30 m above home with GF_MAX_VER_DIST 25 m
+        assert _param_set(gcs, b"GF_MAX_VER_DIST", 25.0, m2.MAV_PARAM_TYPE_REAL32).of_type("PARAM_VALUE")
+        high, _ = _upload(gcs, 0, [waypoint(gcs, 0, lat + 2000, lon, 20.0), waypoint(gcs, 1, lat, lon, 30.0)])
+        assert high.type == m2.MAV_MISSION_INVALID_PARAM7, ack_name(high)
+        assert download(gcs) == sitl.mission
+        # the same mission at 20 m fits: accepted (then the original is put back)
+        fits = [waypoint(gcs, 0, lat + 2000, lon, 20.0), waypoint(gcs, 1, lat, lon, 20.0)]
+        assert _upload(gcs, 0, fits)[0].type == m2.MAV_MISSION_ACCEPTED
+    finally:
+        _param_set(gcs, b"GF_MAX_VER_DIST", old_ver.param_value, m2.MAV_PARAM_TYPE_REAL32)
+        gcs.exchange(gcs.mav.mission_clear_all_encode(*VEHICLE, m2.MAV_MISSION_TYPE_FENCE))
+        original = [
+            waypoint(gcs, 0, lat + 2000, lon), waypoint(gcs, 1, lat + 2000, lon + 3000, 15.0)
+        ]  # fmt: skip
+        assert _upload(gcs, 0, original)[0].type == m2.MAV_MISSION_ACCEPTED
+    assert download(gcs) == sitl.mission
+    assert gcs.param("GF_MAX_VER_DIST").param_value == old_ver.param_value
+    sitl.assert_unchanged()
+
+
 @pytest.mark.parametrize("count", [501, 65535])
 def test_mission_count_too_large_is_no_space(sitl: Sitl, count: int) -> None:
     gcs = sitl.gcs

@@ -753,11 +753,15 @@ def test_mission_current_stream_item_reached_and_states() -> None:
     assert one(gcs.poll(4_700_000), "MISSION_CURRENT").mission_state == MissionState.NOT_STARTED
 
 
-def test_statustext_is_rate_limited() -> None:
+def test_every_refusal_says_why() -> None:
+    # the rate of STATUSTEXT is limited on the links (autopilot.mavlink.ratelimit), not here: two
+    # refused requests in quick succession both get their reason
     bench = make_bench()
     gcs = Gcs(bench)
-    texts = [m for k in range(50) for m in gcs.send(gcs.mav.mission_set_current_encode(1, 1, 3), k * 10_000)]
-    assert len(texts) == 5  # 0.5 s at ≤ 10 per second
+    refuse = gcs.mav.mission_set_current_encode(1, 1, 3)
+    texts = [m for k in range(20) for m in gcs.send(refuse, k * 1_000)]
+    assert len(texts) == 20
+    assert all(m.get_type() == "STATUSTEXT" for m in texts)
 
 
 def test_seeded_fuzz_never_raises_and_keeps_valid_plans() -> None:
