@@ -44,18 +44,20 @@ def stop_pair(autopilot: Child, plant: Child, timeout_s: float = 20.0) -> None:
 PAIR_CPU = placement.lockstep_cpu()
 
 
-def wall_client_params(out_dir: Path) -> tuple[str, ...]:
+def wall_client_params(out_dir: Path, **overrides: float) -> tuple[str, ...]:
     """``--params`` for an autopilot that a wall-clock client (MAVSDK, MAVProxy, a test) commands in lockstep.
 
     Such a client waits in wall time (an armed state arrives with the 1 Hz heartbeat, MAVProxy reads its
     stdin) while lockstep runs ~15-30x faster, so PX4's 10 s preflight auto-disarm (COM_DISARM_PRFLT)
     would be a fraction of a second of the client's time. A minute of simulated time is given instead.
     Likewise MAVSDK streams offboard setpoints at 20 Hz of wall time, 0.75-1.25 s of simulated time
-    apart at 15-25x: the 1 s offboard loss timeout (COM_OF_LOSS_T) gets 10 s.
+    apart at 15-25x: the 1 s offboard loss timeout (COM_OF_LOSS_T) gets 10 s. ``overrides`` are further
+    parameter values (a test pacing the plant to real time may put COM_OF_LOSS_T back).
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "wall-client-params.toml"
-    path.write_text("COM_DISARM_PRFLT = 60.0\nCOM_OF_LOSS_T = 10.0\n", encoding="utf-8")
+    values = {"COM_DISARM_PRFLT": 60.0, "COM_OF_LOSS_T": 10.0, **overrides}
+    path.write_text("".join(f"{k} = {v}\n" for k, v in values.items()), encoding="utf-8")
     return ("--params", str(path))
 
 

@@ -135,15 +135,12 @@ def start(tmp_path: Path) -> Iterator[Callable[..., Vehicle]]:
     """A factory: a started vehicle with extra parameters; every one is stopped at the end."""
     started: list[Vehicle] = []
 
-    def make(**params: float) -> Vehicle:
+    def make(speed_factor: float = 0.0, **params: float) -> Vehicle:
+        """``speed_factor`` 0: lockstep as fast as it goes; 1: paced to real time (a wall-clock test)."""
         params = {"MIS_TAKEOFF_ALT": 10.0, **params}  # what take_off() climbs to (NAV_TAKEOFF, alt NaN)
         out_dir = tmp_path / f"v{len(started)}"
-        wall = wall_client_params(out_dir)
-        path = Path(wall[1])
-        path.write_text(
-            path.read_text(encoding="utf-8") + "".join(f"{k} = {v}\n" for k, v in params.items()), "utf-8"
-        )
-        plant, port = start_plant(out_dir, "--seed", "3")
+        wall = wall_client_params(out_dir, **params)
+        plant, port = start_plant(out_dir, "--seed", "3", "--speed-factor", f"{speed_factor:g}")
         autopilot = start_autopilot(port, out_dir, *wall)
         _, line = autopilot.wait_line(r"gcs link on 127\.0\.0\.1:\d+", 60.0)
         gcs = Gcs(int(line.split("gcs link on 127.0.0.1:")[1].split(",")[0]))
@@ -330,3 +327,63 @@ def test_plant_killed_in_flight_is_seen_within_0_2_s_of_wall_time(start: Callabl
     first = time.monotonic()
     v.watch(lambda m: m.get_type() == "HEARTBEAT" and time.monotonic() - first > 2.5, 5.0, "heartbeats go on")
     print(f"simulator loss reported {1000 * (wall_s - killed):.0f} ms after the kill")
+
+
+# --- offboard loss (D3) ----------------------------------------------------------------------------------
+
+_OFFBOARD = 6 << 16
+_POSITION_ONLY = (0b111 << 3) | (0b111 << 6) | (1 << 10) | (1 << 11)  # type_mask: position setpoint
+
+
+def _stream_setpoints(v: Vehicle, north_east_down_m: tuple[float, float, float], seconds: float) -> int:
+    """Position setpoints at 20 Hz of the vehicle's clock for ``seconds`` of it, as an offboard script
+    streams them; returns the vehicle time [ms] read just after the last one was answered."""
+    mav, gcs = v.gcs.mav, v.gcs
+    end_ms = v.boot_ms + round(seconds * 1000)
+    while True:
+        setpoint = mav.set_position_target_local_ned_encode(
+            0, 1, 1, m2.MAV_FRAME_LOCAL_NED, _POSITION_ONLY, *north_east_down_m, *(0.0,) * 8
+        )
+        for msg in gcs.exchange(setpoint):  # answered: the vehicle has stamped it with its clock
+            boot = getattr(msg, "time_boot_ms", None)
+            if isinstance(boot, int):
+                v.boot_ms = max(v.boot_ms, boot)
+        if v.boot_ms >= end_ms:
+            return v.boot_ms
+        due = v.boot_ms + 50
+        v.watch(lambda m, due=due: getattr(m, "time_boot_ms", 0) >= due, 5.0, "the next 50 ms")  # type: ignore[misc]
+
+
+@pytest.mark.parametrize(("speed_factor", "loss_s"), [(1.0, 1.0), (5.0, 0.5)])
+def test_offboard_loss_holds_without_deferral(
+    start: Callable[..., Vehicle], speed_factor: float, loss_s: float
+) -> None:
+    """D3: the setpoint stream stops → COM_OBL_RC_ACT (Hold) within COM_OF_LOSS_T + 2 ticks, not
+    deferred by COM_FAIL_ACT_T; then the vehicle holds still (≤ 1 m horizontal drift over 10 s)."""
+    v = start(speed_factor, MIS_TAKEOFF_ALT=5.0, COM_OF_LOSS_T=loss_s)
+    gcs = v.gcs
+    reply = gcs.command(m2.MAV_CMD_SET_MESSAGE_INTERVAL, m2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 4_000)
+    assert reply.result == ACCEPTED, reply.describe()  # the vehicle's clock to one 250 Hz tick
+    v.take_off(5.0)
+    here = v.watch(lambda m: m.get_type() == "LOCAL_POSITION_NED", 5.0, "LOCAL_POSITION_NED")
+    hover = (float(here.x), float(here.y), -5.0)
+    _stream_setpoints(v, hover, 0.5)
+    offboard = gcs.set_mode(6)
+    assert offboard.result == ACCEPTED, offboard.describe()
+    last_ms = _stream_setpoints(v, hover, 2.0)
+    _, failsafe_ms, text = v.text("Failsafe: offboard lost", 10.0)
+    reaction_s = (failsafe_ms - last_ms) / 1000
+    # the STATUSTEXT is read with a 4 ms resolution of the vehicle's clock; the position loop runs at 50 Hz
+    assert loss_s - 0.004 <= reaction_s <= loss_s + 2 * 0.020 + 0.004, (reaction_s, text)
+    assert "return" not in text and "land" not in text, text  # COM_OBL_RC_ACT default: Hold
+    v.mode(LOITER, 5.0)
+    start_pos = v.watch(lambda m: m.get_type() == "LOCAL_POSITION_NED", 5.0, "LOCAL_POSITION_NED")
+    t0_ms, drift_m = v.boot_ms, 0.0
+    while v.boot_ms < t0_ms + 10_000:
+        pos = v.watch(lambda m: m.get_type() == "LOCAL_POSITION_NED", 5.0, "LOCAL_POSITION_NED")
+        drift_m = max(drift_m, math.hypot(pos.x - start_pos.x, pos.y - start_pos.y))
+    assert drift_m <= 1.0, drift_m
+    state = gcs.state()
+    assert (state.armed, state.custom_mode) == (True, LOITER)
+    print(f"speed {speed_factor:g}x: offboard loss after {reaction_s:.3f} s (COM_OF_LOSS_T {loss_s} s), "
+          f"drift {drift_m:.2f} m over 10 s")  # fmt: skip
