@@ -50,6 +50,7 @@ from autopilot.nav.safety import Health
 from autopilot.nav.types import NavOutput
 from autopilot.params import ParamStore
 from autopilot.rotation import Vec3
+from autopilot.sensor_validity import SensorValidity
 from autopilot.setpoint_script import SetpointSource, feed_script
 
 log = logging.getLogger("autopilot")
@@ -109,6 +110,7 @@ class FlightCore:
         self.mission_store.feasible = fence_check(commander, self.to_local, self.home_amsl, params)
         self.battery = SimBattery(params)
         self.sensors_ok = True  # False from the simulator watchdog's alarm to the next sample
+        self.sensor_validity = SensorValidity()  # per sensor: a usable reading lately
         self.simulator_lost = False  # lost while armed: latched until disarmed (the failsafe lands)
         self.loop_overrun = False  # the loop's owner says it overruns (a warning; arming refused)
         self._last_fix_us: int | None = None  # time of the last 3D GNSS fix [µs]
@@ -152,6 +154,7 @@ class FlightCore:
                 "simulator time restarted (%.3f s → %.3f s): resetting", self.sensor_time_us / 1e6, t_us / 1e6
             )
             self.estimator.reset()
+            self.sensor_validity.reset()
             self._estimate_ready = False
             self.cascade.position.reset()
             self.att_sp = None
@@ -161,6 +164,7 @@ class FlightCore:
             # no resuming on a new timeline: arming again is the operator's
             self.navigator.commander.disarm_for("Disarmed: simulator restarted")
         self.sensors_ok = True
+        self.sensor_validity.seen(t_us, imu, mag, baro)
         if imu is not None:
             self.estimator.propagate_imu(imu)
         # the filters, magnetometer and baro wait until the outputs have gone out (_catch_up)
@@ -179,27 +183,25 @@ class FlightCore:
         self.estimator.on_gps(gps)
 
     def on_truth(self, truth: GroundTruth, *, local: bool = False) -> None:
-        """The simulator's true state (what ``ground_truth`` mode flies on). ``local``: its
-        ``pos_enu_m`` is already in this core's local frame (an in-process plant sharing the origin),
-        so the geodetic position is not converted back (the wire carries no local position)."""
+        """The simulator's true state (what ``ground_truth`` mode flies on). ``local``: its ``pos_enu_m``
+        is in this core's local frame already (an in-process plant sharing the origin)."""
         self.truth = truth
         self._truth_local = local
 
     def on_simulator_lost(self) -> None:
         """The wall-clock watchdog found the simulator silent: sensors unhealthy; if armed, the failsafe
-        lands when data returns (in lockstep nothing runs before), on whatever estimate returns."""
+        lands when data returns (in lockstep nothing runs before)."""
         self.sensors_ok = False
         self.simulator_lost = self.navigator.armed
 
     def health(self, now_us: int) -> Health:  # noqa: ARG002 - the period's time; GNSS age is on the samples'
-        """What the commander's checks read of this core's inputs (GNSS age on the samples' timeline,
-        which the wall-clock loop's ``now_us`` is not)."""
+        """What the commander's checks read of this core's inputs (ages on the samples' timeline)."""
         self.simulator_lost = self.simulator_lost and self.navigator.armed
-        fix, timeout_us = self._last_fix_us, self.params.get("EKF2_NOAID_TOUT")
-        ok = self.ground_truth or (fix is not None and self.sensor_time_us - fix <= timeout_us)
-        return Health(
-            self.sensors_ok, self.simulator_lost, ok, True, self.battery.remaining, self.loop_overrun
-        )
+        t_us, fix, timeout_us = self.sensor_time_us, self._last_fix_us, self.params.get("EKF2_NOAID_TOUT")
+        ok = self.ground_truth or (fix is not None and t_us - fix <= timeout_us)
+        imu_ok = self.sensor_validity.valid(t_us).imu  # no IMU: nothing to fly on (arming refused)
+        return Health(self.sensors_ok and imu_ok, self.simulator_lost, ok, True, self.battery.remaining,
+                      self.loop_overrun)  # fmt: skip
 
     def _catch_up(self) -> None:
         """The estimator work of the last sensor sample that the outputs did not wait for: the filter
@@ -346,8 +348,7 @@ class FlightCore:
         return ActuatorOutputs(self.sensor_time_us, norm, True, self.lockstep)
 
     def _record_flown(self) -> None:
-        """What telemetry and the flight log keep of the period just flown: off the critical path,
-        after the outputs went out, before the position loop moves the setpoint on."""
+        """Keep the period just flown for telemetry and the log (after the outputs went out)."""
         flown = self._flown
         if flown is None:
             return
@@ -372,8 +373,7 @@ class FlightCore:
     # --- what the rest reads ---------------------------------------------------------------------
 
     def state(self) -> VehicleState | None:
-        """The state the vehicle flies on: the estimate once aligned (or the truth in ground-truth
-        mode); None before."""
+        """The state flown on: the estimate once aligned (the truth in ground-truth mode); None before."""
         if self.ground_truth:
             return self._truth_state()
         if not self._estimate_ready:

@@ -15,9 +15,10 @@ Each step of ``step_us`` simulated µs:
 3. hold the actuators and integrate the plant to ``t + step``; with ``speed_factor`` F > 0 the loop is
    paced at F × real time against the wall clock.
 
-A controller that stays silent for ``actuator_timeout_s`` of wall time is reported on stderr and its
-rotors are stopped; the plant then keeps stepping in real time and picks the controller up again as
-soon as it answers. Undecodable datagrams are counted and dropped.
+A step's sensor datagram goes again after ``resend_s`` of wall time without its answer (a datagram
+lost on the way, either way). A controller that stays silent for ``actuator_timeout_s`` of wall time
+is reported on stderr and its rotors are stopped; the plant then keeps stepping in real time and
+picks the controller up again as soon as it answers. Undecodable datagrams are counted and dropped.
 
 Frames: the plant is ENU/FLU inside; NED/FRD exists only in the packed messages (via
 :mod:`autopilot.mavlink.hil`).
@@ -33,12 +34,10 @@ import signal
 import socket
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot import runtime
-from autopilot.airframe import Vehicle
 from autopilot.clock import WallClock
 from autopilot.mavlink.codec import MavlinkCodec, MAVLinkMessage
 from autopilot.mavlink.hil import (
@@ -53,8 +52,10 @@ from autopilot.mavlink.hil import (
 from autopilot.mavlink.link import LinkBindError
 from autopilot.messages import ActuatorOutputs
 from sitl.dynamics import FloatArray, Plant, PlantState, plant_array
-from sitl.faults import Fault, Faults
-from sitl.sensors import Home, SensorNoise, SensorSuite
+from sitl.faults import Faults
+from sitl.link_faults import LinkFaults
+from sitl.plant_config import PlantConfig, PlantCounters
+from sitl.sensors import SensorSuite
 from sitl.truth import TruthLog, ground_truth
 
 log = logging.getLogger("sitl.plant")
@@ -64,57 +65,6 @@ PLANT_COMPONENT_ID = 200  # what Gazebo-classic uses for the simulator
 _ACTUATORS_ID = HIL_ACTUATOR_CONTROLS.msgid
 _INJECT = mavlink2.MAV_CMD_INJECT_FAILURE
 _COMMANDS = frozenset({mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, _INJECT})
-
-
-@dataclass(frozen=True, slots=True)
-class PlantConfig:
-    """Everything the plant process needs.
-
-    Attributes:
-        vehicle: the shared vehicle description.
-        home: geodetic origin of the plant's ENU frame.
-        noise: sensor noise (``SensorNoise.IDEAL`` for ideal sensors).
-        seed: seed of every random stream.
-        host: address to bind.
-        port: UDP port to bind (0: any free port; the bound port is printed).
-        step_us: simulated time per lockstep step [µs] (250 Hz default).
-        speed_factor: 0 = as fast as the controller answers; F > 0 = F × real time.
-        actuator_timeout_s: wall time without actuator messages before the rotors are stopped [s].
-        duration_s: simulated seconds to run, then exit (None: until stopped).
-        truth_log: CSV file for the ground-truth trajectory (None: no log).
-        summary_json: JSON file for the run's counters at exit (None: none).
-        faults: failures scheduled in simulated time (``--fault``, :mod:`sitl.faults`).
-        busy_poll_us: in lockstep, poll the socket for the controller's answer for up to this long
-            [µs] before sleeping in the event loop (0: never). A sleeping process on another core is
-            woken by an inter-processor interrupt, tens of µs on a virtual machine; a polling one
-            sees the datagram at once. Costs a busy core; meant for two otherwise idle cores.
-    """
-
-    vehicle: Vehicle
-    home: Home
-    noise: SensorNoise
-    seed: int = 0
-    host: str = "127.0.0.1"
-    port: int = 4560
-    step_us: int = 4000
-    speed_factor: float = 0.0
-    actuator_timeout_s: float = 0.5
-    duration_s: float | None = None
-    truth_log: Path | None = None
-    summary_json: Path | None = None
-    busy_poll_us: int = 0
-    faults: tuple[Fault, ...] = ()
-
-
-@dataclass(slots=True)
-class PlantCounters:
-    """What the plant counted (published in the summary)."""
-
-    steps: int = 0
-    actuator_messages: int = 0
-    lockstep_timeouts: int = 0
-    controller_losses: int = 0
-    stale_actuators: int = 0
 
 
 class _Protocol(asyncio.DatagramProtocol):
@@ -140,6 +90,38 @@ def _expire(fut: asyncio.Future[None]) -> None:
         fut.set_exception(TimeoutError())
 
 
+class _Resender:
+    """The one timer of a lockstep wait: it sends the step's sensor datagram again every
+    ``resend_s`` until the answer comes, and gives up (TimeoutError) after ``timeout_s``."""
+
+    __slots__ = ("_deadline_s", "_handle", "_server")
+
+    def __init__(self, server: PlantServer) -> None:
+        self._server = server
+        self._handle: asyncio.TimerHandle | None = None
+        self._deadline_s = 0.0
+
+    def arm(self, answered: asyncio.Future[None]) -> None:
+        cfg = self._server.config
+        self._deadline_s = time.monotonic() + cfg.actuator_timeout_s
+        self._handle = asyncio.get_running_loop().call_later(cfg.resend_s, self._fire, answered)
+
+    def _fire(self, answered: asyncio.Future[None]) -> None:
+        if answered.done():
+            return
+        server, left_s = self._server, self._deadline_s - time.monotonic()
+        if left_s <= 0.0:
+            _expire(answered)
+            return
+        server.resend_sensors()
+        delay_s = min(server.config.resend_s, left_s)
+        self._handle = asyncio.get_running_loop().call_later(delay_s, self._fire, answered)
+
+    def cancel(self) -> None:
+        if self._handle is not None:
+            self._handle.cancel()
+
+
 class PlantServer:
     """One plant instance serving one controller over UDP."""
 
@@ -154,6 +136,8 @@ class PlantServer:
         self._peer_known = asyncio.Event()
         self.truth_log = TruthLog()
         self.faults = Faults(config.faults, config.seed)
+        self.link_faults = LinkFaults(config.link_faults, config.seed)
+        self._last_sensor_datagram: bytes | None = None
         self._stopping = False
         self.bound_port: int | None = None
         self._sock: socket.socket | None = None
@@ -249,12 +233,25 @@ class PlantServer:
         if faults.any:
             wire = faults.sensor(wire, time_us)
             gps = faults.gps(gps, time_us) if gps is not None else None
+        link = self.link_faults
+        if link.any:
+            wire = link.sensor_values(wire)
         sensor = codec.pack(HIL_SENSOR, wire)
-        if gps is not None:
-            transport.sendto(pack_hil_gps(codec, gps) + sensor, target)
+        datagram = pack_hil_gps(codec, gps) + sensor if gps is not None else sensor
+        self._last_sensor_datagram = datagram
+        if link.any:
+            for data in link.datagrams(datagram):
+                transport.sendto(data, target)
         else:
-            transport.sendto(sensor, target)
+            transport.sendto(datagram, target)
         return state
+
+    def resend_sensors(self) -> None:
+        """The last sensor datagram again (its answer has not come: one of the two was lost)."""
+        target, transport, data = self._link.peer, self._link.transport, self._last_sensor_datagram
+        if target is not None and transport is not None and data is not None:
+            self.counters.sensor_resends += 1
+            transport.sendto(data, target)
 
     def _send_truth(self, state: PlantState) -> None:
         """HIL_STATE_QUATERNION of ``state``."""
@@ -334,7 +331,7 @@ class PlantServer:
         controller_present = True
         pace_origin_wall_us = wall.now_us()
         pace_origin_sim_us = self.state.time_us
-        loop = asyncio.get_running_loop()
+        resender = _Resender(self)
 
         def running(t_us: int) -> bool:
             return not self._stopping and (end_us is None or t_us < end_us)
@@ -357,8 +354,9 @@ class PlantServer:
             lockstep = link.last_actuator is None or link.last_actuator.lockstep
             if lockstep and controller_present and not answered.done():
                 yielded = True
-                # a bare future and one timer per step: asyncio.wait_for would create a task each step
-                timer = loop.call_later(cfg.actuator_timeout_s, _expire, answered)
+                # a bare future and one timer per step (re-armed only when the answer is late):
+                # asyncio.wait_for would create a task each step
+                resender.arm(answered)
                 try:
                     await answered
                 except TimeoutError:
@@ -373,11 +371,12 @@ class PlantServer:
                     link.last_actuator = None
                     pace_origin_wall_us, pace_origin_sim_us = wall.now_us(), state.time_us
                 finally:
-                    timer.cancel()
+                    resender.cancel()
             elif not controller_present and link.last_actuator is not None:
                 controller_present = True  # it answered again: back to lockstep
                 pace_origin_wall_us, pace_origin_sim_us = wall.now_us(), state.time_us
             self.faults.update(state.time_us)
+            self.link_faults.update(state.time_us)
             y, t_us = self.plant.advance_array(state, self._rotor_command(), step_s)
             self.counters.steps += 1
             # pacing: real time while no lockstep controller is present, F × real time when asked
@@ -411,6 +410,8 @@ class PlantServer:
                 "lockstep_timeouts": counters.lockstep_timeouts,
                 "controller_losses": counters.controller_losses,
                 "stale_actuators": counters.stale_actuators,
+                "sensor_resends": counters.sensor_resends,
+                "link_faults": self.link_faults.counts,
                 "datagrams_in": stats.datagrams_in,
                 "bad_datagrams": stats.bad_datagrams,
                 "bad_frames": stats.bad_frames,

@@ -16,10 +16,12 @@ from autopilot.airframe import Frame, VehicleFileError, load_builtin_vehicle, lo
 from autopilot.home import HomeError, Lla, join_home_values, resolve_home
 from autopilot.mavlink.link import LinkBindError
 from sitl import placement
-from sitl.bridge import PlantConfig, run_plant
+from sitl.bridge import run_plant
 from sitl.demo import add_arguments as add_demo_arguments
 from sitl.demo import run_demo
 from sitl.faults import Fault, FaultError, parse_fault
+from sitl.link_faults import LinkFault, is_link_fault, parse_link_fault
+from sitl.plant_config import PlantConfig
 from sitl.runner import HOME_HELP, ChildStartError, start_pair
 from sitl.sensors import DEFAULT_HOME, Home, SensorNoise
 
@@ -60,7 +62,10 @@ def _add_common(ap: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="KIND@T",
-        help="a failure at T simulated seconds, e.g. gps_off@30, motor2_off@12, baro_ok@60 (repeatable)",
+        help=(
+            "a failure at T simulated seconds, e.g. gps_off@30, motor2_off@12, baro_ok@60; or of the "
+            "simulator link: link_loss, link_duplicate, link_late, link_nan, link_ok (repeatable)"
+        ),
     )
 
 
@@ -127,6 +132,7 @@ def plant_config(args: argparse.Namespace) -> PlantConfig:
     noise = SensorNoise.ideal() if args.no_noise else SensorNoise()
     return PlantConfig(
         faults=_faults(args.fault),
+        link_faults=_link_faults(args.fault),
         vehicle=vehicle,
         home=_home(args.home),
         noise=noise,
@@ -143,8 +149,15 @@ def plant_config(args: argparse.Namespace) -> PlantConfig:
 
 def _faults(texts: list[str]) -> tuple[Fault, ...]:
     try:
-        return tuple(parse_fault(t) for t in texts)
+        return tuple(parse_fault(t) for t in texts if not is_link_fault(t))
     except FaultError as exc:
+        raise CliError(str(exc)) from None
+
+
+def _link_faults(texts: list[str]) -> tuple[LinkFault, ...]:
+    try:
+        return tuple(parse_link_fault(t) for t in texts if is_link_fault(t))
+    except ValueError as exc:
         raise CliError(str(exc)) from None
 
 
@@ -154,6 +167,7 @@ async def _run_both(args: argparse.Namespace) -> int:
     lockstep = args.speed_factor == 0.0
     home = resolve_home_arg(args.home)  # checked here, before any child starts
     _faults(args.fault)
+    _link_faults(args.fault)
     try:
         where = placement.place_pair(args.cpu, lockstep=lockstep, busy_poll=args.busy_poll)
     except ValueError as exc:

@@ -132,30 +132,38 @@ def hil_sensor_values_flu(t_us: int, v: list[float]) -> Values:
     )
 
 
-def hil_sensor_samples(v: Values) -> tuple[ImuSample | None, MagSample | None, BaroSample | None]:
-    """The complete sensor groups of HIL_SENSOR wire values; incomplete groups are ignored, as PX4 does.
+def hil_sensor_samples(
+    v: Values,
+) -> tuple[ImuSample | None, MagSample | None, BaroSample | None, int]:
+    """The complete, usable sensor groups of HIL_SENSOR wire values, and the ``fields_updated`` bits
+    of the groups that were present but unusable.
 
-    Raises:
-        HilDecodeError: a present group holds NaN/Inf, or the pressure is not positive.
+    A group missing from ``fields_updated`` is ignored, as PX4 does; a present group holding NaN or
+    ±Inf (or a pressure that is not positive) is dropped and reported, so that one bad reading
+    invalidates only its own sensor and never reaches the estimator (``safety-and-security.md`` E4).
     """
     t = int(v[0])
     bits = int(v[14])
     imu = mag = baro = None
+    bad = 0
     if bits & (ACCEL_BITS | GYRO_BITS) == ACCEL_BITS | GYRO_BITS:
-        if not _finite(v[1], v[2], v[3], v[4], v[5], v[6]):
-            raise HilDecodeError("HIL_SENSOR accel/gyro not finite")
-        # FRD → FLU: y and z change sign (frames.frd_to_flu, written out: this runs at 250 Hz)
-        imu = ImuSample(t, (v[1], -v[2], -v[3]), (v[4], -v[5], -v[6]))
+        if _finite(v[1], v[2], v[3], v[4], v[5], v[6]):
+            # FRD → FLU: y and z change sign (frames.frd_to_flu, written out: this runs at 250 Hz)
+            imu = ImuSample(t, (v[1], -v[2], -v[3]), (v[4], -v[5], -v[6]))
+        else:
+            bad |= ACCEL_BITS | GYRO_BITS
     if bits & MAG_BITS == MAG_BITS:
-        if not _finite(v[7], v[8], v[9]):
-            raise HilDecodeError("HIL_SENSOR magnetometer not finite")
-        mag = MagSample(t, (v[7], -v[8], -v[9]))
+        if _finite(v[7], v[8], v[9]):
+            mag = MagSample(t, (v[7], -v[8], -v[9]))
+        else:
+            bad |= MAG_BITS
     if bits & BARO_BITS == BARO_BITS:
         pressure, temperature = float(v[10]), float(v[13])
-        if not (_finite(pressure, temperature) and pressure > 0.0):
-            raise HilDecodeError(f"HIL_SENSOR baro unusable: {pressure} hPa")
-        baro = BaroSample(t, pressure, temperature)
-    return imu, mag, baro
+        if _finite(pressure, temperature) and pressure > 0.0:
+            baro = BaroSample(t, pressure, temperature)
+        else:
+            bad |= BARO_BITS
+    return imu, mag, baro, bad
 
 
 def pack_hil_sensor(

@@ -13,6 +13,12 @@ control period of time t runs.
   frames, MAVLink 1, junk) goes through pymavlink's decoder. Bad content is counted and dropped.
 * **Lockstep.** Sensor instance 0's ``time_usec`` advances the :class:`~autopilot.clock.LockstepClock`
   (PX4's lockstep master); a time that goes back is a simulator restart (new timeline, new estimate).
+* **A bad transport** (``safety-and-security.md`` E3, E4). A HIL_SENSOR with the time of the last one
+  is a duplicate: dropped and counted; in lockstep it is the plant asking again because our answer
+  was lost, so the last answer goes again. A time less than 1 s behind the last one, not in the first
+  second of the timeline, is a late (reordered) frame: dropped and counted; farther back it is a
+  restart. A HIL_GPS not newer than the last is dropped likewise. A sensor group holding NaN/Inf is
+  dropped and counted, the others of the message are used (:func:`hil_sensor_samples`).
   With ``ground_truth`` a period waits for its own step's truth. The truth is decoded only then; in
   estimator mode it is only logged as the raw frame.
 * **Busy poll.** In lockstep the control task may read the socket directly instead of sleeping
@@ -59,6 +65,7 @@ _TRUTH_ID = HIL_STATE_QUATERNION.msgid
 _SENSOR_ID = HIL_SENSOR.msgid
 _GPS_ID = HIL_GPS.msgid
 _SENSOR_INSTANCE = HIL_SENSOR.index("id")
+_LATE_WINDOW_US = 1_000_000  # a frame this far behind is late; farther back, the simulator restarted
 
 
 @dataclass(slots=True)
@@ -69,6 +76,11 @@ class SimLinkCounters:
     gps_messages: int = 0
     truth_messages: int = 0
     rejected_messages: int = 0
+    duplicate_sensor_messages: int = 0
+    late_sensor_messages: int = 0
+    stale_gps_messages: int = 0
+    invalid_sensor_groups: int = 0
+    answers_repeated: int = 0
     time_restarts: int = 0
     sim_losses: int = 0
     actuator_messages: int = 0
@@ -123,6 +135,8 @@ class SimLink:
         self._last_wall_s: float | None = None
         self._lost = False
         self._advance_pending_us: int | None = None  # ground truth, lockstep: the period waits for it
+        self._last_answer: tuple[int, bytes] | None = None  # (sample time [µs], frame) last sent
+        self._last_gps_us: int | None = None
 
     # --- receive ---------------------------------------------------------------------------------
 
@@ -167,7 +181,13 @@ class SimLink:
                 self._on_sensor(values if values is not None else HIL_SENSOR.values_of(msg))
             elif msgid == _GPS_ID:
                 self.counters.gps_messages += 1
-                self.core.on_gps(hil_gps_sample(values if values is not None else HIL_GPS.values_of(msg)))
+                gps = hil_gps_sample(values if values is not None else HIL_GPS.values_of(msg))
+                last = self._last_gps_us
+                if last is not None and last - _LATE_WINDOW_US < gps.timestamp_us <= last:
+                    self.counters.stale_gps_messages += 1  # a duplicate or a late copy
+                    return
+                self._last_gps_us = gps.timestamp_us
+                self.core.on_gps(gps)
             elif msgid == _TRUTH_ID and msg is not None:
                 self._on_truth(None, HIL_STATE_QUATERNION.values_of(msg))
         except HilDecodeError as exc:
@@ -177,11 +197,27 @@ class SimLink:
     def _on_sensor(self, values: Values) -> None:
         if values[_SENSOR_INSTANCE] != 0:
             return  # only sensor instance 0 drives the clock (PX4 lockstep master)
-        imu, mag, baro = hil_sensor_samples(values)
         t_us = int(values[0])
-        self.counters.sensor_messages += 1
-        if self.core.on_sensor(t_us, imu, mag, baro):  # the simulator restarted: a new timeline
-            self.counters.time_restarts += 1
+        core, counters = self.core, self.counters
+        if core.t0_us is not None and t_us <= core.sensor_time_us:
+            last_us = core.sensor_time_us
+            if t_us == last_us:
+                counters.duplicate_sensor_messages += 1
+                answer = self._last_answer
+                if self._lockstep is not None and answer is not None and answer[0] == t_us:
+                    counters.answers_repeated += 1  # our answer was lost: the plant asks again
+                    self._send_frame(answer[1])
+                return
+            if last_us - t_us < _LATE_WINDOW_US and t_us - core.t0_us >= _LATE_WINDOW_US:
+                counters.late_sensor_messages += 1
+                return
+        imu, mag, baro, bad = hil_sensor_samples(values)
+        if bad:
+            counters.invalid_sensor_groups += 1
+        counters.sensor_messages += 1
+        if core.on_sensor(t_us, imu, mag, baro):  # the simulator restarted: a new timeline
+            counters.time_restarts += 1
+            self._last_gps_us = None
             if self.flight_log is not None:
                 self.flight_log.new_timeline()
             self._advance_pending_us = None
@@ -253,9 +289,14 @@ class SimLink:
     def send_actuators(self, out: ActuatorOutputs) -> None:
         """HIL_ACTUATOR_CONTROLS of this period."""
         if self._transport is not None:
-            frame = self.core.vehicle.frame
-            self._transport.sendto(pack_hil_actuator_controls(self.codec, frame, out), self.sim_addr)
+            data = pack_hil_actuator_controls(self.codec, self.core.vehicle.frame, out)
+            self._last_answer = (self.core.sensor_time_us, data)
+            self._transport.sendto(data, self.sim_addr)
         self.counters.actuator_messages += 1
+
+    def _send_frame(self, data: bytes) -> None:
+        if self._transport is not None:
+            self._transport.sendto(data, self.sim_addr)
 
     def _send(self, msg: MAVLinkMessage) -> None:
         if self._transport is not None:

@@ -123,6 +123,13 @@ def snapshot_of(
     sensors = SENSOR_BITS if (state is not None and sim_healthy and healthy.sensors_ok) else 0
     if not healthy.estimate_ok:
         sensors &= ~mavlink2.MAV_SYS_STATUS_SENSOR_GPS
+    valid = core.sensor_validity.valid(core.sensor_time_us)  # each sensor's own readings (E4)
+    if not valid.imu:
+        sensors &= ~(mavlink2.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink2.MAV_SYS_STATUS_SENSOR_3D_ACCEL)
+    if not valid.mag:
+        sensors &= ~mavlink2.MAV_SYS_STATUS_SENSOR_3D_MAG
+    if not valid.baro:
+        sensors &= ~mavlink2.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
     params = core.params
     return TelemetrySnapshot(
         time_boot_us=core.time_boot_us(now_us),

@@ -406,3 +406,39 @@ def test_bad_command_lines_exit_2_with_a_message(args: list[str], message: str) 
         proc.wait_line(re.escape(message), 5.0, stream="err")
     finally:
         proc.kill()
+
+
+def test_a_lossy_duplicating_reordering_link_is_survived(tmp_path: Path) -> None:
+    """Safety E3: sensor datagrams lost (1 %), duplicated, and arriving late (time going backwards),
+    one phase each in a hover; then E4: NaN/Inf readings. Bad frames are dropped and counted, lost ones
+    sent again by the plant; the hover holds; nothing non-finite reaches the estimate or the motors."""
+    phases = ("link_loss@15", "link_duplicate@25", "link_late@35", "link_ok@45", "link_nan@50", "link_ok@60")
+    plant_proc, _ = fly(
+        tmp_path, "0:0,0,10", 65.0, seed=4, plant_args=tuple(a for p in phases for a in ("--fault", p))
+    )
+    plant, summary = read_json(tmp_path / "plant.json"), read_json(tmp_path / "summary.json")
+    link, sim = plant["link_faults"], summary["sim_link"]
+    assert link["loss"] > 0 and link["duplicate"] > 2000 and link["late"] > 200 and link["nan"] > 2000, link
+    # every lost datagram is sent again, never a lockstep timeout (the rotors would have stopped) until
+    # the autopilot's --duration ends at 65 s
+    assert plant["sensor_resends"] >= link["loss"], plant
+    stops = [float(m) for m in re.findall(r"rotors stopped \(t=([0-9.]+) s\)", plant_proc.text())]
+    assert len(stops) == plant["lockstep_timeouts"] and all(t >= 65.0 for t in stops), (stops, plant)
+    assert sim["duplicate_sensor_messages"] >= link["duplicate"], sim
+    assert sim["late_sensor_messages"] == link["late"], sim
+    assert sim["time_restarts"] == 0, sim
+    assert sim["invalid_sensor_groups"] == link["nan"], sim
+    assert summary["output_faults"] == 0
+    flight = read_csv(tmp_path / "flight.csv")
+    t = np.array(flight["time_us"]) / 1e6
+    t = t - t[0]
+    cols = [k for k in flight if k != "time_us"]
+    assert all(np.isfinite(flight[k]).all() for k in cols), "a non-finite value in the flight log"
+    truth = np.column_stack([flight[k] for k in ("truth_x_enu_m", "truth_y_enu_m", "truth_z_enu_m")])
+    error = np.linalg.norm(truth - np.array([0.0, 0.0, 10.0]), axis=1)
+    for name, (t0, t1) in {"quiet": (12, 15), "loss": (15, 25), "duplicate": (25, 35), "late": (35, 45),
+                           "nan": (50, 60)}.items():  # fmt: skip
+        rms = float(np.sqrt(np.mean(error[(t >= t0) & (t < t1)] ** 2)))
+        print(f"{name}: hover error RMS {rms:.3f} m")
+        assert rms < 0.2, (name, rms)
+    print(f"plant: {link}, resends {plant['sensor_resends']}; autopilot: {sim}")

@@ -9,12 +9,15 @@ import pytest
 from autopilot.airframe import Frame
 from autopilot.mavlink.codec import MavlinkCodec
 from autopilot.mavlink.hil import (
+    ACCEL_BITS,
     ALL_SENSOR_BITS,
+    BARO_BITS,
+    GYRO_BITS,
     HIL_ACTUATOR_CONTROLS,
     HIL_GPS,
     HIL_SENSOR,
     HIL_STATE_QUATERNION,
-    HilDecodeError,
+    MAG_BITS,
     hil_actuator_controls_values,
     hil_actuator_outputs,
     hil_gps_sample,
@@ -45,7 +48,8 @@ def test_hil_sensor_level_at_rest_reads_minus_g_on_frd_z() -> None:
     assert msg.zacc == pytest.approx(-9.80665)  # type: ignore[attr-defined]
     assert (msg.xgyro, msg.ygyro, msg.zgyro) == pytest.approx((0.1, -0.2, -0.3))  # type: ignore[attr-defined]
     assert msg.pressure_alt == pytest.approx(488.0, abs=0.5)  # type: ignore[attr-defined]
-    imu2, mag2, baro2 = hil_sensor_samples(HIL_SENSOR.values_of(msg))
+    imu2, mag2, baro2, bad = hil_sensor_samples(HIL_SENSOR.values_of(msg))
+    assert bad == 0
     assert imu2 is not None and mag2 is not None and baro2 is not None
     assert imu2.accel_flu_m_s2 == pytest.approx(imu.accel_flu_m_s2)
     assert imu2.gyro_flu_rad_s == pytest.approx(imu.gyro_flu_rad_s)
@@ -59,19 +63,53 @@ def test_incomplete_groups_are_ignored() -> None:
     msg = codec.mav.hil_sensor_encode(
         1, 0, 0, -9.8, 0, 0, 0, 0.2, 0, 0.4, 1000.0, 0, 0, 15.0, 0b111 | 0b111000 | (1 << 9)
     )
-    imu, mag, baro = hil_sensor_samples(HIL_SENSOR.values_of(wire(msg)))
+    imu, mag, baro, bad = hil_sensor_samples(HIL_SENSOR.values_of(wire(msg)))
     assert imu is not None
+    assert bad == 0  # missing is not bad
     assert mag is None  # no mag bits
     assert baro is None  # abs_pressure without pressure_alt and temperature: incomplete group
 
 
-def test_non_finite_sensor_values_are_refused() -> None:
+@pytest.mark.parametrize(
+    ("fields", "bad_bits"),
+    [
+        ({"xacc": math.nan}, ACCEL_BITS | GYRO_BITS),
+        ({"zgyro": -math.inf}, ACCEL_BITS | GYRO_BITS),
+        ({"ymag": math.inf}, MAG_BITS),
+        ({"abs_pressure": math.nan}, BARO_BITS),
+        ({"temperature": math.inf}, BARO_BITS),
+        ({"abs_pressure": -3.0}, BARO_BITS),
+        ({"xacc": math.nan, "xmag": math.nan, "abs_pressure": 0.0}, ALL_SENSOR_BITS & ~(1 << 10)),
+    ],
+)
+def test_a_non_finite_reading_invalidates_its_own_sensor_only(
+    fields: dict[str, float], bad_bits: int
+) -> None:
+    # safety-and-security.md E4: the unusable group is dropped and reported, the others are kept
     codec = MavlinkCodec(1, 200)
+    good = {"xacc": 0.0, "yacc": 0.0, "zacc": -9.8, "xgyro": 0.0, "ygyro": 0.0, "zgyro": 0.0,
+            "xmag": 0.2, "ymag": 0.0, "zmag": 0.4, "abs_pressure": 1000.0, "temperature": 15.0}  # fmt: skip
+    v = {**good, **fields}
     msg = codec.mav.hil_sensor_encode(
-        1, math.nan, 0, -9.8, 0, 0, 0, 0, 0, 0, 1000.0, 0, 0, 15.0, ALL_SENSOR_BITS
-    )
-    with pytest.raises(HilDecodeError):
-        hil_sensor_samples(HIL_SENSOR.values_of(wire(msg)))
+        1, v["xacc"], v["yacc"], v["zacc"], v["xgyro"], v["ygyro"], v["zgyro"], v["xmag"], v["ymag"],
+        v["zmag"], v["abs_pressure"], 0, 100.0, v["temperature"], ALL_SENSOR_BITS,
+    )  # fmt: skip
+    imu, mag, baro, bad = hil_sensor_samples(HIL_SENSOR.values_of(wire(msg)))
+    assert bad == bad_bits
+    assert (imu is None) == bool(bad & ACCEL_BITS)
+    assert (mag is None) == bool(bad & MAG_BITS)
+    assert (baro is None) == bool(bad & BARO_BITS)
+    for sample in (imu, mag, baro):
+        if sample is not None:
+            assert all(math.isfinite(x) for x in _floats(sample))
+
+
+def _floats(sample: object) -> list[float]:
+    out: list[float] = []
+    for name in sample.__slots__:  # type: ignore[attr-defined]
+        value = getattr(sample, name)
+        out.extend(value if isinstance(value, tuple) else [value])
+    return [float(x) for x in out]
 
 
 def test_hil_gps_units_and_round_trip() -> None:

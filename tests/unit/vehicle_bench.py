@@ -22,7 +22,7 @@ from autopilot.mavlink.mission_service import MissionService
 from autopilot.mavlink.service import Address, Outgoing
 from autopilot.mavlink.telemetry import TelemetrySnapshot, snapshot_of
 from autopilot.mavlink.vehicle import VehicleService
-from autopilot.messages import GroundTruth
+from autopilot.messages import BaroSample, GroundTruth, ImuSample, MagSample
 from autopilot.nav.types import FlightMode
 from autopilot.params import ParamStore
 from autopilot.rotation import Vec3, euler_to_quat
@@ -89,7 +89,13 @@ class VehicleBench:
     def period(self) -> tuple[str, ...] | None:
         """One control period at ``sim_us``: sample, truth, control, after-output; then time moves on."""
         core, t = self.core, self.sim_us
-        core.on_sensor(t, None, None, None)
+        # level, still readings: the sensors count as valid (the core flies on the truth below)
+        imu, mag, baro = (
+            ImuSample(t, (0.0, 0.0, 9.81), ZERO3),
+            MagSample(t, (0.2, 0.0, -0.4)),
+            BaroSample(t, 955.0, 15.0),
+        )
+        core.on_sensor(t, imu, mag, baro)
         if self.has_truth:
             lat, lon, alt = self.local.enu_to_geodetic(*self.pos)
             q = euler_to_quat(0.0, 0.0, self.yaw)
