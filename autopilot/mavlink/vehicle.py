@@ -52,7 +52,7 @@ _DEDUPE_S = 1.5
 # REQUEST_MESSAGE (src/modules/mavlink/mavlink_receiver.cpp handle_request_message_command), and
 # sending a message twice is harmless; a retransmission that says so (confirmation > 0) still is not.
 _REPEATABLE_REQUESTS = frozenset({m2.MAV_CMD_REQUEST_MESSAGE, m2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES})
-_PROGRESS_PERIOD_US = 1_000_000
+_PROGRESS_PERIOD_US = 500_000  # IN_PROGRESS twice a second: "at least every 1 s" (safety B6) on a busy link
 _HEARTBEAT_PERIOD_US = 1_000_000
 
 

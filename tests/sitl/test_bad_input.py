@@ -525,6 +525,22 @@ def test_arm_retransmit_and_reboot_while_armed(sitl: Sitl) -> None:
     sitl.assert_unchanged()
 
 
+def test_shell_and_log_services_are_ignored(sitl: Sitl) -> None:
+    # safety-and-security.md B8: no shell (SERIAL_CONTROL) and no log download (LOG_REQUEST_*) on this
+    # vehicle; they get no answer and change nothing (MAVLink FTP is NAKed: tests/unit/test_params_service)
+    gcs = sitl.gcs
+    mav = gcs.mav
+    requests = [
+        mav.serial_control_encode(10, 0x02 | 0x04, 0, 0, 9, list(b"reboot\n") + [0] * 63),
+        mav.log_request_list_encode(*VEHICLE, 0, 0xFFFF),
+        mav.log_request_data_encode(*VEHICLE, 0, 0, 90),
+        mav.log_erase_encode(*VEHICLE),
+    ]
+    answers = [m.get_type() for m in gcs.exchange(*requests)]
+    assert not {"SERIAL_CONTROL", "LOG_ENTRY", "LOG_DATA", "COMMAND_ACK"} & set(answers), answers
+    sitl.assert_unchanged()
+
+
 def test_arm_disarm_arm_within_the_dedupe_window_arms_again(sitl: Sitl) -> None:
     # MAVSDK serializes commands with the same id and sends confirmation 0 every time: arm(), disarm(),
     # arm() are three new commands. Whatever is acked ACCEPTED must have happened.

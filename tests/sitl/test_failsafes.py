@@ -11,6 +11,7 @@ HEARTBEAT as a real one does, unless the test is the link-loss one.
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 import signal
@@ -387,3 +388,49 @@ def test_offboard_loss_holds_without_deferral(
     assert (state.armed, state.custom_mode) == (True, LOITER)
     print(f"speed {speed_factor:g}x: offboard loss after {reaction_s:.3f} s (COM_OF_LOSS_T {loss_s} s), "
           f"drift {drift_m:.2f} m over 10 s")  # fmt: skip
+
+
+# --- long commands (B6) ----------------------------------------------------------------------------------
+
+
+def test_takeoff_reports_progress_at_least_every_second_then_one_result(
+    start: Callable[..., Vehicle],
+) -> None:
+    """B6 at real-time speed (in lockstep the climb is over in a fraction of a wall second): NAV_TAKEOFF
+    answers IN_PROGRESS with a progress in 0–100 at least once a second of wall time while it climbs,
+    then exactly one final ACCEPTED (100)."""
+    v = start(1.0)
+    arm = v.command(m2.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert arm.result == ACCEPTED, arm.describe()
+    sent_s = time.monotonic()
+    first = v.command(m2.MAV_CMD_NAV_TAKEOFF, NAN, NAN, NAN, NAN, NAN, NAN, NAN)
+    acks: list[tuple[float, int, int]] = [(time.monotonic(), a.result, a.progress) for a in first.acks]
+
+    def takeoff_ack(m: MAVLinkMessage) -> bool:
+        if m.get_type() == "COMMAND_ACK" and m.command == m2.MAV_CMD_NAV_TAKEOFF:
+            acks.append((time.monotonic(), m.result, m.progress))
+            return m.result != m2.MAV_RESULT_IN_PROGRESS
+        return False
+
+    v.watch(takeoff_ack, 60.0, "the final NAV_TAKEOFF result")
+    later: list[MAVLinkMessage] = []
+
+    def any_later(m: MAVLinkMessage) -> bool:
+        if m.get_type() == "COMMAND_ACK" and m.command == m2.MAV_CMD_NAV_TAKEOFF:
+            later.append(m)
+        return False
+
+    # a single final result: nothing more about the takeoff in the next 1.5 s (three progress periods)
+    with pytest.raises(AssertionError, match="no more NAV_TAKEOFF answers"):
+        v.watch(any_later, 1.5, "no more NAV_TAKEOFF answers")
+    assert later == [], later
+    times = [sent_s] + [t for t, _, _ in acks]
+    gaps = [b - a for a, b in itertools.pairwise(times)]
+    results = [r for _, r, _ in acks]
+    progress = [p for _, r, p in acks if r == m2.MAV_RESULT_IN_PROGRESS]
+    assert results[-1] == ACCEPTED and acks[-1][2] == 100, acks
+    assert all(r == m2.MAV_RESULT_IN_PROGRESS for r in results[:-1]), acks
+    assert len(progress) >= 5, acks  # a 10 m climb takes several seconds at real time
+    assert all(0 <= p <= 100 for p in progress) and progress == sorted(progress), progress
+    assert max(gaps) <= 1.0, gaps
+    print(f"takeoff: {len(progress)} IN_PROGRESS, largest gap {max(gaps):.2f} s, then ACCEPTED")

@@ -10,6 +10,7 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as m2
 
+from autopilot.mavlink.codec import MavlinkCodec
 from autopilot.mavlink.frames import q_enu_flu_to_ned_frd
 from autopilot.nav.types import FlightMode
 from autopilot.rotation import euler_to_quat
@@ -113,7 +114,7 @@ def test_takeoff_answers_in_progress_then_accepted_when_the_climb_ends() -> None
     assert again.progress == bench.nav.takeoff_progress() > 0
     assert bench.service.commands_handled == 2
     acks = takeoff_acks(bench, 1.5)
-    assert len(acks) in (1, 2)  # one progress report per second of link time
+    assert len(acks) == 3  # a progress report every 0.5 s of link time
     assert all(result == m2.MAV_RESULT_IN_PROGRESS for result, _ in acks)
     assert again.progress <= acks[0][1] < 100
     acks = takeoff_acks(bench, 5.0)
@@ -142,6 +143,22 @@ def count(bench: VehicleBench, kind: str, seconds: float, step_us: int = 10_000)
     for _ in range(round(seconds * 1e6 / step_us)):
         n += sum(m.get_type() == kind for m in bench.poll(bench.wall_us + step_us))
     return n
+
+
+def test_only_a_ground_stations_heartbeat_keeps_the_data_link_alive() -> None:
+    # safety A7: a flood of HEARTBEATs from other vehicles never counts as the ground station (PX4 takes
+    # MAV_TYPE_GCS only); a ground station's does
+    bench = VehicleBench()
+    commander = bench.nav.commander
+    assert commander.gcs_last_us is None
+    for sysid in (7, 42, 200):
+        vehicle = MavlinkCodec(sysid, 1)
+        hb = vehicle.mav.heartbeat_encode(m2.MAV_TYPE_QUADROTOR, m2.MAV_AUTOPILOT_PX4, 0, 0, 4)
+        (received,) = bench.vehicle.decode_datagram(vehicle.encode(hb))
+        assert bench.service.handle(received, ("127.0.0.1", 14560 + sysid), bench.wall_us) == []
+    assert commander.gcs_last_us is None
+    bench.send(bench.gcs.mav.heartbeat_encode(m2.MAV_TYPE_GCS, m2.MAV_AUTOPILOT_INVALID, 0, 0, 0))
+    assert commander.gcs_last_us == bench.sim_us
 
 
 def test_the_heartbeat_goes_out_at_1_hz_even_before_an_estimate() -> None:
