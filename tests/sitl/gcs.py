@@ -49,6 +49,13 @@ def result_name(result: int | None) -> str:
 # --- the ground station ---------------------------------------------------------------------------------
 
 
+def armable(msg: MAVLinkMessage) -> bool:
+    """A SYS_STATUS saying the pre-arm checks pass (what a test waits for before it arms)."""
+    return msg.get_type() == "SYS_STATUS" and bool(
+        msg.onboard_control_sensors_health & m2.MAV_SYS_STATUS_PREARM_CHECK
+    )
+
+
 @dataclass(frozen=True)
 class Reply:
     """What the vehicle sent in answer to one request (up to the sentinel)."""

@@ -12,7 +12,7 @@ import pytest
 from pymavlink.dialects.v20 import common as m2
 
 from autopilot.mavlink.signing import wall_timestamp
-from tests.sitl.gcs import ACCEPTED, NAN, Gcs
+from tests.sitl.gcs import ACCEPTED, NAN, Gcs, armable
 from tests.sitl.procs import start_autopilot, start_plant, stop_pair
 
 pytestmark = pytest.mark.sitl
@@ -39,14 +39,7 @@ def test_autopilot_killed_in_flight_restarts_disarmed_with_params_and_key(tmp_pa
     try:
         _, line = autopilot.wait_line(r"gcs link on 127\.0\.0\.1:\d+", 60.0)
         gcs = _gcs(line)
-        gcs.first(
-            lambda m: (
-                m.get_type() == "SYS_STATUS"
-                and bool(m.onboard_control_sensors_health & m2.MAV_SYS_STATUS_PREARM_CHECK)
-            ),
-            60.0,
-            "an armable vehicle",
-        )
+        gcs.first(armable, 60.0, "an armable vehicle")
         # a parameter changed over MAVLink persists in the params file
         gcs.exchange(gcs.mav.param_set_encode(1, 1, b"MPC_XY_CRUISE", 7.5, m2.MAV_PARAM_TYPE_REAL32))
         assert gcs.param("MPC_XY_CRUISE").param_value == pytest.approx(7.5)

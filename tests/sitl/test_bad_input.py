@@ -45,6 +45,7 @@ from tests.sitl.gcs import (
     Gcs,
     Reply,
     State,
+    armable,
     result_name,
 )
 from tests.sitl.procs import start_autopilot, start_plant, stop_pair, wall_client_params
@@ -137,12 +138,6 @@ class Sitl:
         assert self.gcs.state() == self.baseline
 
 
-def _ready(msg: MAVLinkMessage) -> bool:
-    return msg.get_type() == "SYS_STATUS" and bool(
-        msg.onboard_control_sensors_health & m2.MAV_SYS_STATUS_PREARM_CHECK
-    )
-
-
 @pytest.fixture(scope="module")
 def sitl(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Sitl]:
     out_dir: Path = tmp_path_factory.mktemp("bad_input")
@@ -157,7 +152,7 @@ def sitl(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Sitl]:
         # the link streams to every peer it has heard from: say hello, then wait for an armable vehicle
         # with a global position
         gcs.exchange(gcs.mav.heartbeat_encode(m2.MAV_TYPE_GCS, m2.MAV_AUTOPILOT_INVALID, 0, 0, 0))
-        gcs.first(_ready, 60.0, "SYS_STATUS with the pre-arm check passed")
+        gcs.first(armable, 60.0, "SYS_STATUS with the pre-arm check passed")
         pos = gcs.first(lambda m: m.get_type() == "GLOBAL_POSITION_INT", 10.0, "GLOBAL_POSITION_INT")
         baseline = gcs.state()
         assert baseline == State(False, _AUTO_LOITER, m2.MAV_STATE_STANDBY, m2.MAV_LANDED_STATE_ON_GROUND)

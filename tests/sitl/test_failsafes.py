@@ -25,7 +25,7 @@ from pymavlink.dialects.v20 import common as m2
 
 from autopilot.mavlink.codec import MAVLinkMessage
 from sitl.supervisor import Child
-from tests.sitl.gcs import ACCEPTED, NAN, TEMPORARILY_REJECTED, Gcs, Reply
+from tests.sitl.gcs import ACCEPTED, NAN, TEMPORARILY_REJECTED, Gcs, Reply, armable
 from tests.sitl.procs import read_csv, start_autopilot, start_plant, stop_pair, wall_client_params
 
 pytestmark = pytest.mark.sitl
@@ -148,14 +148,7 @@ def start(tmp_path: Path) -> Iterator[Callable[..., Vehicle]]:
         v = Vehicle(plant, autopilot, gcs, out_dir, [])
         started.append(v)
         v.hello()
-        v.watch(
-            lambda m: (
-                m.get_type() == "SYS_STATUS"
-                and bool(m.onboard_control_sensors_health & m2.MAV_SYS_STATUS_PREARM_CHECK)
-            ),
-            60.0,
-            "SYS_STATUS with the pre-arm check passed",
-        )
+        v.watch(armable, 60.0, "SYS_STATUS with the pre-arm check passed")
         _request_fast_streams(gcs)
         return v
 

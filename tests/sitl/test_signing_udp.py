@@ -21,7 +21,7 @@ from pymavlink.dialects.v20 import common as m2
 from autopilot.mavlink.codec import MavlinkCodec
 from autopilot.mavlink.signing import save_key, wall_timestamp
 from sitl.supervisor import Child
-from tests.sitl.gcs import GCS_COMPID, GCS_SYSID, VEHICLE, Gcs
+from tests.sitl.gcs import GCS_COMPID, GCS_SYSID, VEHICLE, Gcs, armable
 from tests.sitl.procs import read_json, start_autopilot, start_plant, stop_pair, wall_client_params
 
 pytestmark = pytest.mark.sitl
@@ -81,14 +81,7 @@ def signed_vehicle(tmp_path: Path) -> Iterator[Signed]:
         gcs = Gcs(int(line.split("gcs link on 127.0.0.1:")[1].split(",")[0]))
         _signed(gcs.codec, KEY)
         gcs.exchange()  # a signed HEARTBEAT and PING: the vehicle streams to the peers it heard from
-        gcs.first(
-            lambda m: (
-                m.get_type() == "SYS_STATUS"
-                and bool(m.onboard_control_sensors_health & m2.MAV_SYS_STATUS_PREARM_CHECK)
-            ),
-            60.0,
-            "SYS_STATUS with the pre-arm check passed",
-        )
+        gcs.first(armable, 60.0, "SYS_STATUS with the pre-arm check passed")
         yield Signed(gcs, plant, autopilot, tmp_path)
     finally:
         if gcs is not None:

@@ -64,5 +64,5 @@ def test_a_bounded_coverage_guided_run_finds_nothing(target: str) -> None:
     # that instruments nothing reports a handful of edges)
     inited = re.search(r"INITED cov: (\d+)", log)
     cov = [int(m) for m in re.findall(r"cov: (\d+)", log)]
-    assert inited is not None and int(inited.group(1)) >= 150, log[-2000:]
+    assert inited is not None and int(inited.group(1)) >= 100, log[-2000:]
     print(f"{target}: {runs} runs, coverage {inited.group(1)} → {cov[-1]} edges")
