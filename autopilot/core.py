@@ -51,7 +51,7 @@ from autopilot.nav.types import NavOutput
 from autopilot.params import ParamStore
 from autopilot.rotation import Vec3
 from autopilot.sensor_validity import SensorValidity
-from autopilot.setpoint_script import SetpointSource, feed_script
+from autopilot.setpoint_script import ScriptFeeder, SetpointSource
 
 log = logging.getLogger("autopilot")
 
@@ -92,7 +92,7 @@ class FlightCore:
         self.params = params
         self.lockstep = lockstep
         self.ground_truth = ground_truth
-        self.script = script
+        self.script = ScriptFeeder(script) if script is not None else None
         self.att_hz = params.get_int("LOOP_ATT_HZ")
         self.period_us = round(1e6 / self.att_hz)
         self.pos_every = max(1, round(self.att_hz / params.get_int("LOOP_POS_HZ")))
@@ -291,7 +291,7 @@ class FlightCore:
             log.error("state not finite: the navigator has no state to fly on")  # the cascade refuses it too
             state = None
         if self.script is not None:
-            feed_script(self.script, self.navigator, self.t0_us, now_us, state)
+            self.script.feed(self.navigator, self.t0_us, now_us, state)
         spec = self.att_sp.thrust_acc_enu_m_s2[2] if self.att_sp is not None else 0.0
         nav = self.navigator
         nav.commander.health = self.health(now_us)

@@ -14,6 +14,7 @@ Example: ``0:0,0,10;20:0,10,10;40:0,10,10,180`` (climb to 10 m, go 10 m north, t
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 from typing import Protocol
@@ -21,6 +22,8 @@ from typing import Protocol
 from autopilot.messages import TrajectorySetpoint, VehicleState
 from autopilot.nav.navigator import Navigator
 from autopilot.nav.types import FlightMode, OffboardTarget
+
+log = logging.getLogger("autopilot")
 
 
 class ScriptError(ValueError):
@@ -105,21 +108,35 @@ class SetpointSource(Protocol):
         """The setpoint in force at ``t_s`` [s] (None: none yet), stamped ``timestamp_us``."""
 
 
-def feed_script(
-    script: SetpointSource, nav: Navigator, t0_us: int | None, now_us: int, state: VehicleState | None
-) -> None:
-    """Feed the item in force at ``now_us`` [µs] (``t0_us``: the timeline's first sample) to ``nav`` as
-    an offboard setpoint, switching to OFFBOARD and arming at the first item."""
-    if state is None:
-        return
-    t_s = (now_us - (t0_us if t0_us is not None else now_us)) / 1e6
-    sp = script.setpoint(t_s, now_us)
-    if sp is None or not script.armed(t_s):
-        return
-    nav.offboard_setpoint(
-        OffboardTarget(now_us, sp.pos_enu_m, sp.vel_enu_m_s, sp.acc_enu_m_s2, sp.yaw_rad, sp.yaw_rate_rad_s)
-    )
-    if nav.mode is not FlightMode.OFFBOARD:
-        nav.set_mode(FlightMode.OFFBOARD, now_us, state)
-    if not nav.armed:
-        nav.commander.arm(now_us, state)
+class ScriptFeeder:
+    """Feeds a script to a navigator as offboard setpoints, switching to OFFBOARD and arming at the
+    first item; an arming refusal is logged once per reason (the feeder tries again every period, so
+    the vehicle arms as soon as its checks pass)."""
+
+    __slots__ = ("_refusal", "script")
+
+    def __init__(self, script: SetpointSource) -> None:
+        self.script = script
+        self._refusal: str | None = None
+
+    def feed(self, nav: Navigator, t0_us: int | None, now_us: int, state: VehicleState | None) -> None:
+        """Feed the item in force at ``now_us`` [µs] (``t0_us``: the timeline's first sample)."""
+        if state is None:
+            return
+        t_s = (now_us - (t0_us if t0_us is not None else now_us)) / 1e6
+        sp = self.script.setpoint(t_s, now_us)
+        if sp is None or not self.script.armed(t_s):
+            return
+        nav.offboard_setpoint(
+            OffboardTarget(
+                now_us, sp.pos_enu_m, sp.vel_enu_m_s, sp.acc_enu_m_s2, sp.yaw_rad, sp.yaw_rate_rad_s
+            )
+        )
+        if nav.mode is not FlightMode.OFFBOARD:
+            nav.set_mode(FlightMode.OFFBOARD, now_us, state)
+        if not nav.armed:
+            outcome = nav.commander.arm(now_us, state)
+            refusal = None if outcome.ok else outcome.reason
+            if refusal is not None and refusal != self._refusal:
+                log.warning("script: %s (trying again every period)", refusal)
+            self._refusal = refusal
