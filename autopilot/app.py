@@ -282,13 +282,17 @@ class FlightController:
             "loop_health": asdict(self.health.report()),
             "sim_link": asdict(self.sim.counters),
             "codec": asdict(self.sim.codec.stats),
-            # per ground link: datagrams, refused frames by kind, texts dropped by the rate limit
+            # per ground link: datagrams, refused frames by kind, texts dropped by the rate limit,
+            # commands handled
             "ground_links": {
                 link.config.name: {
                     **asdict(link.codec.stats),
                     "statustexts_dropped": link.statustexts_dropped,
+                    "commands_handled": service.commands_handled,
                 }
-                for link in (self.ground.links if self.ground is not None else ())
+                for link, service in (
+                    zip(self.ground.links, self.ground.vehicle_services, strict=True) if self.ground else ()
+                )
             },
             "signing": asdict(self.ground.signing.counters) if self.ground is not None else None,
             "output_faults": self.core.output_faults,

@@ -1,23 +1,32 @@
 #!/usr/bin/env python3
 """Benchmark of a MAVLink flood against a flying vehicle (matrix A7), with a quiet run side by side.
 
-    python tools/bench_flood.py [--seconds S] [--speed-factor F]
+    python tools/bench_flood.py [--seconds S] [--rate HZ] [--speed-factor F]
 
 Each run starts the real plant and autopilot (real time by default, so lateness is wall-clock
 lateness), takes off with the script ``0:0,0,5`` and keeps a ground station's 1 Hz HEARTBEAT on the GCS
 link. The flood run then sends, for S seconds each, valid HEARTBEATs from foreign system ids (other
-vehicles, type quadrotor) as fast as one loopback socket goes, and then COMMAND_LONGs (ARM with
-param1 = 7, which is refused: an answer and a STATUSTEXT each) at 1000/s; the quiet run sends nothing
-but the heartbeat. Printed side by side: the control loop's lateness (p50, p99, max [µs]) and overruns
-from the autopilot's summary, the flood rates, the COMMAND_ACKs per command (exactly one is right),
+vehicles, type quadrotor) at HZ a second (default 50 000, the matrix's A7 rate; 0: as fast as one
+loopback socket goes, about twice that here), and then COMMAND_LONGs (ARM with param1 = 7, which is
+refused: an answer and a STATUSTEXT each) at 1000/s; the quiet run sends nothing but the heartbeat.
+Printed side by side: the control loop's lateness (p50, p99, max [µs]) and overruns from the
+autopilot's summary, the flood rates, the COMMAND_ACKs per command (exactly one is right),
 the STATUSTEXTs per second the ground station received during the command flood (the link allows 10/s
-after a burst of 100), whether a failsafe acted (it must not), and the autopilot's RSS growth [MB].
+after a burst of 100), whether a failsafe acted (it must not) and which, and the autopilot's RSS growth
+[MB]. A datagram the kernel drops because the vehicle's socket buffer is full never reaches the
+vehicle: the commands the vehicle handled (its summary) are the ones that must get exactly one ACK,
+and the rest are printed as UDP losses.
+
+First, side by side: what one datagram costs the ground link [µs], another vehicle's HEARTBEAT (the
+flood's; a CRC check, :meth:`MavlinkCodec.foreign_heartbeat`) against a ground station's (decoded and
+dispatched).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import random
 import socket
 import sys
@@ -32,6 +41,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from autopilot.mavlink.codec import MavlinkCodec  # noqa: E402
+from autopilot.mavlink.link import LinkConfig, MavlinkUdpLink  # noqa: E402
 from sitl.supervisor import Child, children, python_command  # noqa: E402
 
 
@@ -42,9 +52,11 @@ class Outcome:
     loop: dict[str, float]
     heartbeats_per_s: float
     commands_sent: int
+    commands_handled: int
     acks: int
     texts_per_s_max: int
     failsafe: bool
+    failsafes: list[str]
     rss_growth_mb: float
 
 
@@ -55,8 +67,24 @@ def _rss_mb(pid: int) -> float:
     return 0.0
 
 
-def one_run(work: Path, seconds: float, flood: bool, speed_factor: float) -> Outcome:
-    """A run with (``flood``) or without the flood."""
+def link_cost_us(mav_type: int, n: int = 100_000, repeats: int = 5) -> float:
+    """Best-of-``repeats`` mean cost [µs] of one HEARTBEAT datagram of ``mav_type`` on a ground link."""
+    other = MavlinkCodec(42, 1)
+    data = other.encode(other.mav.heartbeat_encode(mav_type, m2.MAV_AUTOPILOT_PX4, 0, 0, 4))
+    link = MavlinkUdpLink(LinkConfig("gcs", ("127.0.0.1", 0)), MavlinkCodec(1, 1), lambda _m, _a, _l: None)
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            link.on_datagram(data, ("127.0.0.1", 14550))
+        best = min(best, (time.perf_counter() - t0) / n * 1e6)
+    return best
+
+
+def one_run(
+    work: Path, seconds: float, flood: bool, speed_factor: float, rate_hz: float = 50_000.0
+) -> Outcome:
+    """A run with (``flood``) or without the flood (foreign HEARTBEATs at ``rate_hz``, 0: unpaced)."""
     with children() as kids:
         plant_cmd = python_command("sitl.cli", "plant", "--port", "0", "--speed-factor", f"{speed_factor:g}")
         plant = Child("plant", plant_cmd, cwd=REPO)
@@ -94,7 +122,7 @@ def one_run(work: Path, seconds: float, flood: bool, speed_factor: float) -> Out
             if now - last_hb >= 1.0:
                 gcs.sendto(hb, to)
                 last_hb = now
-            if flood and now - t0 < seconds:
+            if flood and now - t0 < seconds and (rate_hz <= 0 or sent_hb < (now - t0) * rate_hz):
                 for _ in range(50):
                     gcs.sendto(foreign[sent_hb % len(foreign)], to)
                     sent_hb += 1
@@ -129,9 +157,17 @@ def one_run(work: Path, seconds: float, flood: bool, speed_factor: float) -> Out
         loop={k: lh[k] for k in ("late_p50_us", "late_p99_us", "late_max_us", "overruns", "ticks")},
         heartbeats_per_s=sent_hb / seconds,
         commands_sent=sent_cmd,
+        commands_handled=int(summary["ground_links"]["gcs"]["commands_handled"]),
         acks=acks,
         texts_per_s_max=max((n for s, n in texts_by_s.items() if s >= seconds + 1), default=0),
         failsafe="Failsafe:" in log,
+        failsafes=sorted(
+            {
+                line.split("Failsafe:", 1)[1].split("[t=")[0].strip()
+                for line in log.splitlines()
+                if "Failsafe:" in line
+            }
+        ),
         rss_growth_mb=rss1 - rss0,
     )
 
@@ -139,21 +175,29 @@ def one_run(work: Path, seconds: float, flood: bool, speed_factor: float) -> Out
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--seconds", type=float, default=10.0, help="length of each flood phase (default 10)")
+    ap.add_argument(
+        "--rate", type=float, default=50_000.0, help="foreign HEARTBEAT/s (default 50000; 0 unpaced)"
+    )
     ap.add_argument("--speed-factor", type=float, default=1.0, help="1 real time (default), 0 lockstep")
     args = ap.parse_args(argv)
+    foreign, gcs = link_cost_us(m2.MAV_TYPE_QUADROTOR), link_cost_us(m2.MAV_TYPE_GCS)
+    print(f"ground link, one HEARTBEAT datagram: another vehicle's {foreign:.2f} µs, a ground station's "
+          f"{gcs:.2f} µs (ratio {gcs / foreign:.1f})")  # fmt: skip
     with tempfile.TemporaryDirectory(prefix="flood-") as tmp:
         quiet = one_run(Path(tmp) / "quiet", args.seconds, False, args.speed_factor)
-        flood = one_run(Path(tmp) / "flood", args.seconds, True, args.speed_factor)
+        flood = one_run(Path(tmp) / "flood", args.seconds, True, args.speed_factor, args.rate)
     print(f"{'':26}{'quiet':>12}{'flood':>12}")
     for key in ("late_p50_us", "late_p99_us", "late_max_us", "overruns", "ticks"):
         print(f"{key:26}{quiet.loop[key]:>12.0f}{flood.loop[key]:>12.0f}")
     print(f"{'foreign HEARTBEAT/s':26}{'':>12}{flood.heartbeats_per_s:>12.0f}")
     print(f"{'COMMAND_LONG sent':26}{'':>12}{flood.commands_sent:>12}")
+    print(f"{'COMMAND_LONG handled':26}{'':>12}{flood.commands_handled:>12}")
+    print(f"{'  lost on UDP':26}{'':>12}{flood.commands_sent - flood.commands_handled:>12}")
     print(f"{'COMMAND_ACK received':26}{'':>12}{flood.acks:>12}")
     print(f"{'STATUSTEXT/s (max)':26}{'':>12}{flood.texts_per_s_max:>12}")
-    print(f"{'failsafe':26}{quiet.failsafe!s:>12}{flood.failsafe!s:>12}")
+    print(f"{'failsafe':26}{quiet.failsafe!s:>12}{flood.failsafe!s:>12}  {'; '.join(flood.failsafes)}")
     print(f"{'RSS growth MB':26}{quiet.rss_growth_mb:>12.1f}{flood.rss_growth_mb:>12.1f}")
-    ok = flood.acks == flood.commands_sent and not flood.failsafe and flood.texts_per_s_max <= 10
+    ok = flood.acks == flood.commands_handled and not flood.failsafe and flood.texts_per_s_max <= 10
     print("OK" if ok else "FAILED")
     return 0 if ok else 1
 

@@ -87,6 +87,8 @@ def _single_v2_frame(data: bytes) -> bool:
 
 _V2_HEADER = struct.Struct("<BBBBBBBHB")
 _CRC = struct.Struct("<H")
+_HEARTBEAT_LEN = 9  # HEARTBEAT's payload: custom_mode u32, type, autopilot, base_mode, status, version
+_HB_EXTRA = bytes((mavlink2.MAVLink_heartbeat_message.crc_extra,))
 
 
 # pymavlink's CRC class calls fastcrc's native function when fastcrc is installed; calling that
@@ -318,6 +320,33 @@ class MavlinkCodec:
             return msg
         self._reject(kind)
         return None
+
+    def foreign_heartbeat(self, data: bytes) -> bool:
+        """True (counted as one message in) when ``data`` is one clean, unsigned MAVLink 2 HEARTBEAT
+        from a sender that is not a ground station (another vehicle, a companion, a camera): nothing
+        in the vehicle acts on those (only a ground station's HEARTBEAT keeps the data link), so the
+        ground link need not build a message for it. A flood of them (``safety-and-security.md`` A7)
+        then costs a CRC check each instead of a full decode. Anything else, a malformed HEARTBEAT
+        included, is False and left to :meth:`decode_datagram`, which decodes and counts it."""
+        plen = len(data) - _V2_HEADER_LEN - _V2_CRC_LEN
+        if (
+            plen < 5  # type is payload byte 4
+            or plen > _HEARTBEAT_LEN
+            or data[0] != _V2_MARKER
+            or data[1] != plen
+            or data[2] != 0  # no incompatibility flag: unsigned, nothing unknown
+            or data[5] == 0
+            or data[6] == 0
+            or data[7] | data[8] | data[9]  # msgid 0
+            or data[_V2_HEADER_LEN + 4] == mavlink2.MAV_TYPE_GCS
+            or _CRC.unpack_from(data, _V2_HEADER_LEN + plen)[0]
+            != _x25(data[1 : _V2_HEADER_LEN + plen] + _HB_EXTRA)
+        ):
+            return False
+        stats = self.stats
+        stats.datagrams_in += 1
+        stats.messages_in += 1
+        return True
 
     def decode_frame(self, frame: bytes) -> MAVLinkMessage | None:
         """One whole MAVLink 2 frame through pymavlink's decoder (CRC, signature); None if undecodable

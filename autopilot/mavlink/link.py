@@ -152,9 +152,11 @@ class MavlinkUdpLink:
             self._tlog.close()
 
     def on_datagram(self, data: bytes, addr: Address) -> None:
-        """Decode, remember the sender, log, and hand each message on."""
-        msgs = self.codec.decode_datagram(data)
-        if not msgs:
+        """Decode, remember the sender, log, and hand each message on (another system's HEARTBEAT,
+        which nothing acts on, is remembered and logged, not decoded: ``codec.foreign_heartbeat``)."""
+        foreign = self.codec.foreign_heartbeat(data)
+        msgs = [] if foreign else self.codec.decode_datagram(data)
+        if not msgs and not foreign:
             return
         if addr not in self._peers and len(self._peers) >= _MAX_PEERS:
             self._peers.pop(next(iter(self._peers)))

@@ -20,9 +20,10 @@ pytestmark = pytest.mark.sitl
 
 def test_a_flood_gets_one_answer_per_command_and_no_failsafe(tmp_path: Path) -> None:
     flood = one_run(tmp_path, 3.0, True, 1.0)
-    assert flood.heartbeats_per_s > 5_000, flood  # the flood did flood
+    assert flood.heartbeats_per_s > 25_000, flood  # the flood did flood (50 000/s asked)
     assert flood.commands_sent >= 2_900, flood
-    assert flood.acks == flood.commands_sent, flood
+    assert flood.commands_handled >= 2_900, flood  # a few may be lost on UDP (counted, not answered)
+    assert flood.acks == flood.commands_handled, flood
     assert not flood.failsafe, flood
     assert flood.texts_per_s_max <= 10, flood
     assert flood.rss_growth_mb < 10.0, flood

@@ -26,9 +26,11 @@ def test_every_mutation_of_every_handled_message_is_refused_and_counted_once(mut
     total = 0
     for seed in range(SEEDS):
         rng = random.Random(seed)
-        for frame in handled_frames(rng):
+        for frame in [*handled_frames(rng), _foreign_heartbeat(rng)]:
             before = dict(vehicle.stats.by_kind)
             bad = mutate(frame, mutation, rng)
+            # the ground link's path: the foreign-HEARTBEAT fast path first, then the decoder
+            assert not vehicle.foreign_heartbeat(bad), (mutation, seed, bad.hex())
             assert vehicle.decode_datagram(bad) == [], (mutation, seed, bad.hex())
             after = vehicle.stats.by_kind
             grown = {k: after[k] - before.get(k, 0) for k in after if after[k] != before.get(k, 0)}
@@ -37,6 +39,33 @@ def test_every_mutation_of_every_handled_message_is_refused_and_counted_once(mut
     assert vehicle.stats.messages_in == 0
     assert vehicle.stats.bad_frames == total
     assert set(vehicle.stats.by_kind) <= set(REJECT_KINDS)
+
+
+def _foreign_heartbeat(rng: random.Random, mav_type: int = m2.MAV_TYPE_QUADROTOR) -> bytes:
+    other = MavlinkCodec(rng.randint(2, 250), 1)
+    return other.encode(other.mav.heartbeat_encode(mav_type, m2.MAV_AUTOPILOT_PX4, rng.randint(0, 255),
+                                                   rng.randint(0, 2**32 - 1), rng.randint(0, 8)))  # fmt: skip
+
+
+def test_another_systems_heartbeat_takes_the_fast_path_and_a_ground_stations_does_not() -> None:
+    # safety A7: a flood of other vehicles' HEARTBEATs costs a CRC check each, never a dispatch; a
+    # ground station's HEARTBEAT (the data link's) and everything else go through the decoder
+    vehicle = MavlinkCodec(1, 1)
+    rng = random.Random(3)
+    for _ in range(200):
+        assert vehicle.foreign_heartbeat(_foreign_heartbeat(rng, rng.choice([1, 2, 13, 18, 30])))
+    assert (vehicle.stats.datagrams_in, vehicle.stats.messages_in, vehicle.stats.bad_frames) == (200, 200, 0)
+    gcs = _foreign_heartbeat(rng, m2.MAV_TYPE_GCS)
+    assert not vehicle.foreign_heartbeat(gcs)
+    assert [m.get_type() for m in vehicle.decode_datagram(gcs)] == ["HEARTBEAT"]
+    assert not any(vehicle.foreign_heartbeat(f) for f in handled_frames(rng))
+    two = _foreign_heartbeat(rng) + _foreign_heartbeat(rng)
+    assert not vehicle.foreign_heartbeat(two)  # two frames in one datagram: the decoder's job
+    signed = MavlinkCodec(9, 1)
+    signed.mav.signing.secret_key, signed.mav.signing.sign_outgoing = bytes(32), True
+    signed.mav.signing.timestamp = 1
+    hb = signed.encode(signed.mav.heartbeat_encode(m2.MAV_TYPE_QUADROTOR, 12, 0, 0, 4))
+    assert not vehicle.foreign_heartbeat(hb)  # signed: the decoder checks the signature
 
 
 def test_one_malformed_datagram_then_ten_valid_ones_all_decode() -> None:
