@@ -42,6 +42,7 @@ from autopilot.nav.types import FlightMode, Home
 
 register()  # PROTOCOL_VERSION (id 300), absent from pymavlink 2.4.50's dialects, for encode and decode
 _DEDUPE_S = 1.5
+_DEDUPE_MAX = 4096  # answers remembered at most (memory stays bounded under a flood of commands)
 # Requests answered again when repeated with confirmation 0 (a new request, not a retransmission).
 # MAVSDK (3.10.2 … 4.1, src/mavsdk/core/system_impl.cpp set_connected) asks for AUTOPILOT_VERSION on
 # connecting; its Info plugin, made when info.get_version() is first called (mavsdk_server's
@@ -220,8 +221,7 @@ class VehicleService:
         origin = (msg.get_srcSystem(), msg.get_srcComponent())
         key = _bits(values) + struct.pack("<HBB?", msg.command, *origin, msg.get_type() == "COMMAND_INT")
         now_s = now_us / 1e6
-        for k in [k for k, (t, _) in self._recent.items() if now_s - t > _DEDUPE_S or now_s < t]:
-            del self._recent[k]
+        self._forget_old(now_s)
         cached = self._recent.get(key)
         first_try = getattr(msg, "confirmation", 0) == 0
         repeatable = msg.command in _REPEATABLE_REQUESTS and first_try
@@ -240,9 +240,23 @@ class VehicleService:
         req = CommandRequest(msg, sender, self._clock_us(), now_us, self._state(), self._mav)
         handler = COMMANDS.get(msg.command)
         out = handler(self, req) if handler is not None else [req.ack(m2.MAV_RESULT_UNSUPPORTED)]
+        self._recent.pop(key, None)  # re-inserted at the end: the dict stays in time order
         self._recent[key] = (now_s, out)
         self._last_key[origin] = key
         return out
+
+    def _forget_old(self, now_s: float) -> None:
+        """Drop the remembered answers older than ``_DEDUPE_S`` (all of them if the clock went back),
+        and the oldest beyond ``_DEDUPE_MAX``: the dict is in time order, so this looks at the expired
+        entries only (a flood of commands must not make each one scan all the others)."""
+        recent = self._recent
+        if recent and now_s < recent[next(reversed(recent))][0]:
+            recent.clear()
+        while recent:
+            oldest = next(iter(recent))
+            if now_s - recent[oldest][0] <= _DEDUPE_S and len(recent) < _DEDUPE_MAX:
+                break
+            del recent[oldest]
 
     def start_long_action(self, req: CommandRequest) -> None:
         """``req`` answered IN_PROGRESS: :meth:`poll` sends its progress and then its result."""

@@ -145,6 +145,28 @@ def count(bench: VehicleBench, kind: str, seconds: float, step_us: int = 10_000)
     return n
 
 
+def test_the_retransmission_memory_stays_bounded_and_forgets_in_time_order() -> None:
+    # safety A7: a flood of 1000 commands a second must neither grow memory without bound nor make
+    # each command scan every remembered answer (that scan cost 0.4 ms a command at 1000/s)
+    bench = VehicleBench()
+    service = bench.service
+    for k in range(5000):  # 5000 different refused commands within 0.5 s of link time
+        bench.long(ARM, 7, 0, 0, 0, 0, float(k), wall_step_us=100)
+    assert len(service._recent) == 4096  # the oldest went first
+    # a retransmission (confirmation 1) of the latest is still recognised: the same answer, not run again
+    handled = service.commands_handled
+    resent = bench.gcs.mav.command_long_encode(1, 1, ARM, 1, 7, 0, 0, 0, 0, 4999.0, 0)
+    again = bench.send(resent, wall_step_us=100)
+    assert ack_of(again, ARM).result == m2.MAV_RESULT_DENIED
+    assert service.commands_handled == handled
+    # 1.5 s later everything is forgotten; a clock that went back forgets everything too
+    bench.long(ARM, 7, 0, 0, 0, 0, -1.0, wall_step_us=1_600_000)
+    assert len(service._recent) == 1
+    bench.wall_us -= 10_000_000
+    bench.long(ARM, 7, 0, 0, 0, 0, -2.0, wall_step_us=0)
+    assert len(service._recent) == 1
+
+
 def test_only_a_ground_stations_heartbeat_keeps_the_data_link_alive() -> None:
     # safety A7: a flood of HEARTBEATs from other vehicles never counts as the ground station (PX4 takes
     # MAV_TYPE_GCS only); a ground station's does
