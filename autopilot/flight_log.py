@@ -6,6 +6,11 @@ datagram after the step's sensors, so it is not paired with a row when the row i
 message is kept (as its raw frame, decoded only at exit) with its *timeline* (the simulator restarts
 seen so far), and each row is paired at exit with the latest truth of its own timeline whose time is
 not after the row's.
+
+Rows and timelines are kept in flat ``array`` buffers, not as a tuple per row: the cyclic garbage
+collector traverses every tracked object it has not seen yet, and 250 tuples a second made its
+occasional full pass take ~30 ms, a stall of the control loop (measured with a ``gc.callbacks``
+probe in a wall-clock run).
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ import bisect
 import csv
 import json
 import math
+from array import array
 from pathlib import Path
 
 import numpy as np
@@ -54,34 +60,43 @@ HEADER = (
 )
 
 
+_ROW_WIDTH = 14  # time, position ×3, velocity ×3, quaternion ×4, position setpoint ×3
+
+
 class FlightLog:
     """Rows and truth messages of one run, written by :meth:`write`."""
 
     def __init__(self) -> None:
-        self._rows: list[tuple[float, ...]] = []
-        self._row_epoch: list[int] = []
-        self._truth: list[tuple[int, bytes | GroundTruth]] = []
+        self._rows = array("d")  # _ROW_WIDTH floats a row (time [µs] exact as a double)
+        self._row_epoch = array("q")
+        self._truth_epoch = array("q")
+        self._truth_items: list[bytes | GroundTruth] = []
         self.epoch = 0  # the simulator timeline: restarts seen so far
 
     def record(self, now_us: int, state: VehicleState, sp_pos_enu_m: Vec3) -> None:
         """One flown period: time [µs], the state flown on, the position setpoint [m, ENU]."""
-        self._rows.append((now_us, *state.pos_enu_m, *state.vel_enu_m_s, *state.q_enu_flu, *sp_pos_enu_m))
+        self._rows.extend((now_us, *state.pos_enu_m, *state.vel_enu_m_s, *state.q_enu_flu, *sp_pos_enu_m))
         self._row_epoch.append(self.epoch)
 
     def truth(self, item: bytes | GroundTruth) -> None:
         """A ground-truth message: a raw HIL_STATE_QUATERNION frame, or already decoded."""
-        self._truth.append((self.epoch, item))
+        self._truth_epoch.append(self.epoch)
+        self._truth_items.append(item)
 
     def new_timeline(self) -> None:
         """The simulator restarted its time."""
         self.epoch += 1
+
+    def _logged(self) -> np.ndarray:
+        """The rows as an (n, _ROW_WIDTH) array."""
+        return np.frombuffer(self._rows, dtype=float).reshape(-1, _ROW_WIDTH)
 
     def _paired_truth(self) -> list[tuple[float, ...]]:
         """(lat, lon, alt, qw, qx, qy, qz) of each row's truth (NaN where there is none)."""
         codec = MavlinkCodec(255, 0)
         none = (math.nan,) * 7
         by_epoch: dict[int, list[tuple[int, tuple[float, ...]]]] = {}
-        for epoch, item in self._truth:
+        for epoch, item in zip(self._truth_epoch, self._truth_items, strict=True):
             truth: GroundTruth | None
             if isinstance(item, GroundTruth):
                 truth = item
@@ -100,8 +115,8 @@ class FlightLog:
             entries.sort(key=lambda e: e[0])
             times[epoch] = [t for t, _ in entries]
         out: list[tuple[float, ...]] = []
-        for row, epoch in zip(self._rows, self._row_epoch, strict=True):
-            i = bisect.bisect_right(times.get(epoch, []), row[0]) - 1
+        for t_us, epoch in zip(self._logged()[:, 0].tolist(), self._row_epoch, strict=True):
+            i = bisect.bisect_right(times.get(epoch, []), t_us) - 1
             out.append(by_epoch[epoch][i][1] if i >= 0 else none)
         return out
 
@@ -112,7 +127,7 @@ class FlightLog:
         about ``origin`` (lat, lon [deg], alt [m]; NaN columns without one)."""
         log_dir.mkdir(parents=True, exist_ok=True)
         (log_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-        logged = np.array(self._rows, dtype=float).reshape(-1, 14)
+        logged = self._logged()
         truth_cols = np.array(self._paired_truth(), dtype=float).reshape(-1, 7)
         truth_enu = np.full((len(logged), 3), math.nan)
         if origin is not None and len(logged):
