@@ -10,6 +10,7 @@ import os
 import signal
 import sys
 from pathlib import Path
+from typing import Any
 
 from autopilot import runtime
 from autopilot.airframe import Frame, VehicleFileError, load_builtin_vehicle, load_vehicle
@@ -20,9 +21,10 @@ from sitl.bridge import run_plant
 from sitl.demo import add_arguments as add_demo_arguments
 from sitl.demo import run_demo
 from sitl.faults import Fault, FaultError, parse_fault
+from sitl.fleet import MAX_COUNT, fleet_dirs, grid_homes, read_homes
 from sitl.link_faults import LinkFault, is_link_fault, parse_link_fault
 from sitl.plant_config import PlantConfig
-from sitl.runner import HOME_HELP, ChildStartError, start_pair
+from sitl.runner import HOME_HELP, ChildStartError, ProcessPair, start_pair
 from sitl.sensors import DEFAULT_HOME, Home, SensorNoise
 
 
@@ -87,6 +89,16 @@ def build_parser() -> argparse.ArgumentParser:
     _add_common(run)
     run.add_argument("--script", help="setpoint script for the autopilot (see autopilot --help)")
     run.add_argument("--log-dir", type=Path, help="folder for logs (default logs/run-<pid>)")
+    run.add_argument(
+        "--count",
+        type=int,
+        default=1,
+        help=(
+            "vehicles (PX4's instance layout from --instance on: system id i+1, plant 4560+i, API link "
+            "14580+i -> 14540+i, GCS link 18570+i -> 14550; homes on a 5 m grid; logs in LOG_DIR/vehicle-i)"
+        ),
+    )
+    run.add_argument("--homes", type=Path, help="--count: one LAT,LON,ALT a line, the home of each vehicle")
     run.add_argument(
         "--autopilot-arg", action="append", default=[], help="extra argument passed to autopilot"
     )
@@ -161,52 +173,85 @@ def _link_faults(texts: list[str]) -> tuple[LinkFault, ...]:
         raise CliError(str(exc)) from None
 
 
+def _fleet_homes(args: argparse.Namespace, count: int) -> list[Lla | None]:
+    """The home of each vehicle (None: the children's default, for one vehicle without --home)."""
+    home = resolve_home_arg(args.home)  # checked here, before any child starts
+    if args.homes is not None:
+        try:
+            return list(read_homes(args.homes, count))
+        except HomeError as exc:
+            raise CliError(str(exc)) from None
+    if count == 1:
+        return [home]
+    center = home or (DEFAULT_HOME.lat_deg, DEFAULT_HOME.lon_deg, DEFAULT_HOME.alt_amsl_m)
+    return list(grid_homes(center, count))
+
+
 async def _run_both(args: argparse.Namespace) -> int:
-    """Start plant then autopilot as child processes; stop both on Ctrl-C/SIGTERM or at the end."""
+    """Start plant then autopilot as child processes (``--count`` pairs); stop all on Ctrl-C/SIGTERM or
+    at the end."""
     log_dir: Path = args.log_dir or Path("logs") / f"run-{os.getpid()}"
     lockstep = args.speed_factor == 0.0
-    home = resolve_home_arg(args.home)  # checked here, before any child starts
+    count = args.count
+    if not 1 <= count <= MAX_COUNT or args.instance + count > MAX_COUNT + 1:
+        raise CliError(f"--count must be in 1..{MAX_COUNT} (instances up to 200)")
+    homes = _fleet_homes(args, count)
     _faults(args.fault)
     _link_faults(args.fault)
     try:
-        where = placement.place_pair(args.cpu, lockstep=lockstep, busy_poll=args.busy_poll)
+        # a fleet shares the CPUs: the scheduler places its pairs (pinning K pairs to one CPU would
+        # serialise them); one pair is placed as before
+        where = placement.place_pair(args.cpu if count == 1 else "none", lockstep=lockstep,
+                                     busy_poll=args.busy_poll)  # fmt: skip
     except ValueError as exc:
         raise CliError(str(exc)) from None
     line = where.describe(lockstep=lockstep)
     if line is not None:
         print(line, flush=True)
-    pair = await start_pair(
-        log_dir,
-        cpu=where.cpu,
-        busy_poll=(*where.busy, placement.BUSY_POLL_US) if where.busy is not None else None,
-        frame=args.frame,
-        vehicle=args.vehicle,
-        instance=args.instance,
-        seed=args.seed,
-        speed_factor=args.speed_factor,
-        home=home,
-        no_noise=args.no_noise,
-        script=args.script,
-        duration_s=args.duration,
-        autopilot_args=tuple(args.autopilot_arg),
-        ephemeral_links=False,
-        faults=tuple(args.fault),
-    )
-    print(f"plant: {pair.plant_endpoint}   logs: {log_dir}", flush=True)
-    print(f"autopilot: GCS link 127.0.0.1:{pair.gcs_port}, API link 127.0.0.1:{pair.api_port}", flush=True)
+    pairs: list[ProcessPair] = []
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
         with contextlib.suppress(NotImplementedError, RuntimeError):
             loop.add_signal_handler(sig, stop.set)
-    waiter = asyncio.create_task(pair.autopilot.wait())
-    stopper = asyncio.create_task(stop.wait())
-    await asyncio.wait({waiter, stopper}, return_when=asyncio.FIRST_COMPLETED)
-    await pair.stop()
-    stopper.cancel()
+    try:
+        for k, (folder, home) in enumerate(zip(fleet_dirs(log_dir, count), homes, strict=True)):
+            pair = await start_pair(
+                folder,
+                cpu=where.cpu,
+                busy_poll=(*where.busy, placement.BUSY_POLL_US) if where.busy is not None else None,
+                frame=args.frame,
+                vehicle=args.vehicle,
+                instance=args.instance + k,
+                seed=args.seed + k,
+                speed_factor=args.speed_factor,
+                home=home,
+                no_noise=args.no_noise,
+                script=args.script,
+                duration_s=args.duration,
+                autopilot_args=tuple(args.autopilot_arg),
+                ephemeral_links=False,
+                faults=tuple(args.fault),
+            )
+            pairs.append(pair)
+            tag = "" if count == 1 else f"[{args.instance + k}] "
+            print(f"{tag}plant: {pair.plant_endpoint}   logs: {folder}", flush=True)
+            print(f"{tag}autopilot: GCS link 127.0.0.1:{pair.gcs_port}, API link 127.0.0.1:{pair.api_port}",
+                  flush=True)  # fmt: skip
+            if stop.is_set():
+                break
+        # until every autopilot's run has ended (its --duration, or it failed), or Ctrl-C
+        ended = asyncio.ensure_future(asyncio.gather(*(p.autopilot.wait() for p in pairs)))
+        stopper = asyncio.ensure_future(stop.wait())
+        waiting: set[asyncio.Future[Any]] = {ended, stopper}
+        await asyncio.wait(waiting, return_when=asyncio.FIRST_COMPLETED)
+        stopper.cancel()
+        ended.cancel()
+    finally:
+        await asyncio.gather(*(p.stop() for p in pairs))
     print(f"done; logs in {log_dir}", flush=True)
-    code = pair.autopilot.returncode or 0
-    return 0 if code == -signal.SIGTERM else code
+    codes = [p.autopilot.returncode or 0 for p in pairs]
+    return max((0 if c == -signal.SIGTERM else c for c in codes), default=0, key=abs)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -147,7 +147,7 @@ async def start_pair(
         "plant",
         *common,
         "--port",
-        "0",
+        "0" if ephemeral_links else str(4560 + instance),  # PX4's simulator port of the instance
         "--seed",
         str(seed),
         "--speed-factor",
