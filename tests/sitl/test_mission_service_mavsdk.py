@@ -163,7 +163,12 @@ async def test_mavsdk_4_1_0_mission_fence_rally_end_to_end() -> None:
                 vehicle.send([bench.service.mission_current(now_us, mission_state=MissionState.COMPLETE)])
                 while (seen.current, seen.total) != (9, 9):  # finished: current becomes total
                     seen = await anext(progress)
-                assert await raw.is_mission_finished()
+                # the progress and MAVSDK's finished flag are updated from two messages (ITEM_REACHED,
+                # then MISSION_CURRENT COMPLETE) on MAVSDK's own thread: once in 4 CI runs the flag lagged
+                # the 9/9 progress, so the test waits for it (bounded) rather than reading it once
+                async with asyncio.timeout(2.0):
+                    while not await raw.is_mission_finished():
+                        await asyncio.sleep(0.01)
                 await progress.aclose()
 
                 bad = mavsdk_mission(Frame.GLOBAL_RELATIVE_ALT)
