@@ -15,10 +15,9 @@ Each step of ``step_us`` simulated µs:
 3. hold the actuators and integrate the plant to ``t + step``; with ``speed_factor`` F > 0 the loop is
    paced at F × real time against the wall clock.
 
-A step's sensor datagram goes again after ``resend_s`` of wall time without its answer (a datagram
-lost on the way, either way). A controller that stays silent for ``actuator_timeout_s`` of wall time
-is reported on stderr and its rotors are stopped; the plant then keeps stepping in real time and
-picks the controller up again as soon as it answers. Undecodable datagrams are counted and dropped.
+A step's sensor datagram goes again after ``resend_s`` of wall time without its answer (one was lost).
+A controller silent for ``actuator_timeout_s`` of wall time is reported and its rotors are stopped;
+the plant then steps in real time and picks it up again when it answers. Bad datagrams are counted.
 
 Frames: the plant is ENU/FLU inside; NED/FRD exists only in the packed messages (via
 :mod:`autopilot.mavlink.hil`).
