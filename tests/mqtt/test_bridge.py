@@ -10,10 +10,10 @@ import socket
 
 import pytest
 
+from sitl.supervisor import Child
 from tests.mqtt.broker import Mosquitto
 from tests.mqtt.operator import operator
 from tests.sitl.procs import spawn
-from sitl.supervisor import Child
 
 
 def free_udp_port() -> int:
@@ -28,8 +28,11 @@ def start_bridge(broker_url: str, password: str | None, *args: str, udp_port: in
     """``mavlink-mqtt`` listening on 127.0.0.1 (an ephemeral UDP port unless given), password from the env."""
     port = udp_port or free_udp_port()
     env = {"MAVLINK_MQTT_PASSWORD": password} if password is not None else {}
-    return spawn(["-m", "autopilot.mqtt.cli", "--mavlink", f"udpin://127.0.0.1:{port}", "--broker", broker_url,
-                  *args], "mavlink-mqtt", env=env)  # fmt: skip
+    return spawn(
+        ["-m", "autopilot.mqtt.cli", "--mavlink", f"udpin://127.0.0.1:{port}", "--broker", broker_url, *args],
+        "mavlink-mqtt",
+        env=env,
+    )
 
 
 async def test_right_password_goes_online_and_a_wrong_one_is_refused_with_a_reason(

@@ -37,9 +37,13 @@ def test_mavlink_urls() -> None:
     assert parse_mavlink_url("udpin://0.0.0.0:14550") == parse_mavlink_url("udp://:14550")
     out = parse_mavlink_url("udpout://127.0.0.1:14580")
     assert (out.mode, out.host, out.port) == ("udpout", "127.0.0.1", 14580)
-    for bad, why in (("tcp://1.2.3.4:5760", "not udpin or udpout"), ("udpin://0.0.0.0", "port is required"),
-                     ("udpout://:14580", "needs a host"), ("udpin://0.0.0.0:70000", "out of range"),
-                     ("14550", "expected udpin")):  # fmt: skip
+    for bad, why in (
+        ("tcp://1.2.3.4:5760", "not udpin or udpout"),
+        ("udpin://0.0.0.0", "port is required"),
+        ("udpout://:14580", "needs a host"),
+        ("udpin://0.0.0.0:70000", "out of range"),
+        ("14550", "expected udpin"),
+    ):
         with pytest.raises(UrlError, match=why):
             parse_mavlink_url(bad)
 
@@ -181,12 +185,26 @@ class _Vehicle:
 
     def heartbeat(self, armed: bool = False, mode: FlightMode = FlightMode.AUTO_LOITER) -> bytes:
         base = m2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (m2.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
-        return self.codec.encode(self.codec.mav.heartbeat_encode(
-            m2.MAV_TYPE_QUADROTOR, m2.MAV_AUTOPILOT_PX4, base, custom_mode(mode), m2.MAV_STATE_STANDBY))  # fmt: skip
+        return self.codec.encode(
+            self.codec.mav.heartbeat_encode(
+                m2.MAV_TYPE_QUADROTOR, m2.MAV_AUTOPILOT_PX4, base, custom_mode(mode), m2.MAV_STATE_STANDBY
+            )
+        )
 
     def position(self, t_ms: int, rel_alt_m: float = 0.0) -> bytes:
-        return self.codec.encode(self.codec.mav.global_position_int_encode(
-            t_ms, 473977420, 85455940, round((488.0 + rel_alt_m) * 1000), round(rel_alt_m * 1000), 120, -30, -50, 0))  # fmt: skip
+        return self.codec.encode(
+            self.codec.mav.global_position_int_encode(
+                t_ms,
+                473977420,
+                85455940,
+                round((488.0 + rel_alt_m) * 1000),
+                round(rel_alt_m * 1000),
+                120,
+                -30,
+                -50,
+                0,
+            )
+        )
 
     def ack(self, command: int, result: int) -> bytes:
         return self.codec.encode(self.codec.mav.command_ack_encode(command, result, 0, 0, 250, 190))
@@ -218,8 +236,14 @@ def test_core_publishes_status_manifest_and_rate_limited_telemetry_with_seq() ->
     pos = [p for t, p in out if t == "p/3/telemetry/position"]
     assert 5 <= len(pos) <= 6  # 5 Hz default over 1 s
     assert [p["seq"] for p in pos] == list(range(len(pos)))
-    assert pos[0] == {"time_boot_ms": 1000, "seq": 0, "lat_deg": 47.397742, "lon_deg": 8.545594,
-                      "alt_amsl_m": 490.5, "rel_alt_m": 2.5}  # fmt: skip
+    assert pos[0] == {
+        "time_boot_ms": 1000,
+        "seq": 0,
+        "lat_deg": 47.397742,
+        "lon_deg": 8.545594,
+        "alt_amsl_m": 490.5,
+        "rel_alt_m": 2.5,
+    }
     vel = next(p for t, p in out if t == "p/3/telemetry/velocity")
     assert (vel["north_m_s"], vel["east_m_s"], vel["down_m_s"]) == (1.2, -0.3, -0.5)
     state = next(p for t, p in out if t == "p/3/telemetry/state")
