@@ -32,7 +32,14 @@ from autopilot.mqtt.commands import (
     staleness,
 )
 from autopilot.mqtt.outbox import Message, Outbox
-from autopilot.mqtt.schema import DEFAULT_RATES_HZ, STREAMS, RateLimiter, VehicleView, telemetry_topic
+from autopilot.mqtt.schema import (
+    DEFAULT_RATES_HZ,
+    HANDLED_MESSAGES,
+    STREAMS,
+    RateLimiter,
+    VehicleView,
+    telemetry_topic,
+)
 
 log = logging.getLogger("mavlink_mqtt")
 
@@ -43,7 +50,10 @@ OFFLINE_AFTER_S = 3.0
 HEARTBEAT_PERIOD_S = 1.0
 STATUS_PERIOD_S = 1.0
 _MAX_VEHICLES = 255
-_MAX_STATUSTEXTS = 64  # unpublished STATUSTEXTs kept per vehicle when its stream is rate-limited
+_MAX_STATUSTEXTS = 64
+_WANTED = frozenset(
+    (*HANDLED_MESSAGES, m2.MAVLINK_MSG_ID_COMMAND_ACK)
+)  # unpublished STATUSTEXTs kept per vehicle when its stream is rate-limited
 
 
 @dataclass(frozen=True, slots=True)
@@ -119,24 +129,34 @@ class BridgeCore:
     # ---- MAVLink side -------------------------------------------------------------------------------
 
     def on_datagram(self, data: bytes, addr: Address, now_s: float) -> None:
-        """One UDP datagram from ``addr`` at monotonic ``now_s`` [s]."""
-        if self.config.tunnel:
-            self._tunnel_out(data)
-        for msg in self.codec.decode_datagram(data):
-            self.counters.mavlink_messages += 1
-            self._on_message(msg, addr, now_s)
+        """One UDP datagram from ``addr`` at monotonic ``now_s`` [s].
 
-    def _tunnel_out(self, data: bytes) -> None:
+        Only the message types some stream or command needs are decoded (a vehicle sends about three
+        times as many others); the tunnel forwards every frame without decoding it.
+        """
         frames = self.codec.frames(data)
-        if frames is None:
-            return  # not clean MAVLink 2 frames: nothing a remote ground station could use
-        for _, frame in frames:
-            sysid = frame[5]
-            if sysid in self._vehicles:
-                self.counters.tunnel_from_vehicle += 1
-                self.outbox.put(
-                    Message(f"{self.config.prefix}/{sysid}/mavlink/from_vehicle", frame, 0, stream="mavlink")
-                )
+        if frames is None:  # not a clean run of MAVLink 2 frames: the general parser counts what is wrong
+            for msg in self.codec.decode_datagram(data):
+                self.counters.mavlink_messages += 1
+                self._on_message(msg, addr, now_s)
+            return
+        tunnel = self.config.tunnel
+        for mid, frame in frames:
+            self.counters.mavlink_messages += 1
+            if mid in _WANTED:
+                msg = self.codec.decode_frame(frame)
+                if msg is None:
+                    continue  # bad CRC or signature: counted, and not forwarded either
+                self._on_message(msg, addr, now_s)
+            if tunnel:
+                self._tunnel_out(frame)
+
+    def _tunnel_out(self, frame: bytes) -> None:
+        sysid = frame[5]
+        if sysid in self._vehicles:
+            self.counters.tunnel_from_vehicle += 1
+            topic = f"{self.config.prefix}/{sysid}/mavlink/from_vehicle"
+            self.outbox.put(Message(topic, frame, 0, stream="mavlink"))
 
     def _on_message(self, msg: MAVLinkMessage, addr: Address, now_s: float) -> None:
         sysid = msg.get_srcSystem()
@@ -164,6 +184,7 @@ class BridgeCore:
                 self._manifest()
         elif mid == m2.MAVLINK_MSG_ID_COMMAND_ACK:
             if msg.target_system in (0, self.codec.system_id):
+                log.debug("COMMAND_ACK from %d: command %d result %d", sysid, msg.command, msg.result)
                 outcome = self.tracker.on_ack(sysid, msg.command, msg.result, now_s)
                 if outcome is not None:
                     self._ack(outcome)
@@ -266,6 +287,7 @@ class BridgeCore:
             )
         else:
             msg = mav.command_long_encode(p.sysid, vehicle.component_id, c.command, p.confirmation, *c.params)
+        log.debug("command %d to %d (confirmation %d)", c.command, p.sysid, p.confirmation)
         self._send(self.codec.encode(msg), vehicle.address)
 
     def _ack(self, outcome: Outcome) -> None:

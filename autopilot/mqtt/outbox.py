@@ -5,9 +5,14 @@ against its stream, so after an outage a consumer gets the newest ``capacity`` m
 with consecutive ``seq`` and the counters say exactly how many came before them. Command acks are
 never dropped (each answers an operator's request; their number is bounded by the commands received).
 Retained state topics (statuses, the manifest) keep only their newest value: an older one is
-superseded, not lost. A message leaves the outbox only once the client says it was published, so a
-connection that breaks mid-publish loses nothing (at worst the broker sees it twice, which ``seq``
-lets consumers drop).
+superseded, not lost.
+
+Several messages may be in flight at once (QoS 1 waits a round trip for its PUBACK; waiting for each in
+turn would cap a loaded bridge at a few hundred messages a second). :meth:`Outbox.take` hands one out,
+:meth:`Outbox.done` retires it, and when a session breaks :meth:`Outbox.requeue` puts everything
+unconfirmed back in front, in order. A message that may have reached the broker is never dropped
+afterwards (it is "pinned"), so the drop counters stay exact: they count the messages no consumer will
+ever see, and the duplicates a requeue may cause are visible as repeated ``seq``.
 """
 
 from __future__ import annotations
@@ -58,10 +63,17 @@ class Outbox:
         self._state: dict[str, Message] = {}
         self._topics: dict[str, deque[Message]] = {}
         self._ready: deque[str] = deque()  # telemetry topics with messages, round-robin order
-        self._inflight: Message | None = None  # handed out by peek(), being published
+        self._inflight: dict[int, Message] = {}  # id → message, in the order handed out
+        self._pinned: set[int] = set()  # ids of requeued telemetry (may have reached the broker)
 
     def __len__(self) -> int:
-        return len(self._acks) + len(self._state) + sum(len(q) for q in self._topics.values())
+        queued = len(self._acks) + len(self._state) + sum(len(q) for q in self._topics.values())
+        return queued + len(self._inflight)
+
+    @property
+    def in_flight(self) -> int:
+        """Messages handed out and not yet confirmed."""
+        return len(self._inflight)
 
     def put_ack(self, msg: Message) -> None:
         """Queue a command ack (never dropped)."""
@@ -77,7 +89,8 @@ class Outbox:
         self._state[msg.topic] = msg
 
     def put(self, msg: Message) -> None:
-        """Queue a telemetry message; a full topic queue drops its oldest, counted on ``msg.stream``."""
+        """Queue a telemetry message; a full topic queue drops its oldest unpinned one, counted on its
+        stream (if all are pinned, the queue grows past capacity rather than lose count)."""
         self.counters.enqueued += 1
         q = self._topics.get(msg.topic)
         if q is None:
@@ -85,48 +98,53 @@ class Outbox:
         if not q:
             self._ready.append(msg.topic)
         elif len(q) >= self.capacity:
-            # never the one being published: whether it got through is not known yet, and the count
-            # must say exactly which messages a consumer will never see
-            if q[0] is self._inflight and len(q) > 1:
-                dropped = q[1]
-                del q[1]
-            elif q[0] is self._inflight:
-                dropped = None
-            else:
-                dropped = q.popleft()
-            if dropped is None:
-                q.append(msg)
-                return
-            self.counters.dropped[dropped.stream] = self.counters.dropped.get(dropped.stream, 0) + 1
+            k = 0
+            while k < len(q) and id(q[k]) in self._pinned:
+                k += 1
+            if k < len(q):
+                dropped = q[k]
+                del q[k]
+                self.counters.dropped[dropped.stream] = self.counters.dropped.get(dropped.stream, 0) + 1
         q.append(msg)
 
-    def peek(self) -> Message | None:
-        """The next message to publish (left in place until :meth:`done`)."""
+    def take(self) -> Message | None:
+        """The next message to publish, now in flight until :meth:`done` or :meth:`requeue`."""
         msg: Message | None = None
         if self._acks:
-            msg = self._acks[0]
+            msg = self._acks.popleft()
         elif self._state:
-            msg = next(iter(self._state.values()))
+            topic = next(iter(self._state))
+            msg = self._state.pop(topic)
         elif self._ready:
-            msg = self._topics[self._ready[0]][0]
-        self._inflight = msg
+            topic = self._ready.popleft()
+            q = self._topics[topic]
+            msg = q.popleft()
+            if q:
+                self._ready.append(topic)  # round-robin: a busy topic cannot starve the others
+            self._pinned.discard(id(msg))
+        if msg is not None:
+            self._inflight[id(msg)] = msg
         return msg
 
     def done(self, msg: Message) -> None:
-        """``msg`` (from :meth:`peek`) was published: remove it."""
-        self.counters.published += 1
-        self._inflight = None
-        if self._acks and self._acks[0] is msg:
-            self._acks.popleft()
-            return
-        if self._state.get(msg.topic) is msg:
-            del self._state[msg.topic]
-            return
-        q = self._topics.get(msg.topic)
-        if q and q[0] is msg:
-            q.popleft()
-            self._ready.popleft()
-            if q:
-                self._ready.append(msg.topic)  # round-robin: a busy topic cannot starve the others
-            return
-        # superseded or dropped while it was being published: nothing left to remove
+        """``msg`` (from :meth:`take`) was published."""
+        if self._inflight.pop(id(msg), None) is not None:
+            self.counters.published += 1
+
+    def requeue(self) -> None:
+        """The session broke: every unconfirmed message goes back in front of its queue, in order."""
+        for msg in reversed(list(self._inflight.values())):
+            if msg.stream == "ack":
+                self._acks.appendleft(msg)
+            elif msg.retain and msg.stream == "state":
+                if msg.topic in self._state:
+                    self.counters.superseded += 1  # a newer state was queued meanwhile
+                else:
+                    self._state = {msg.topic: msg, **self._state}
+            else:
+                q = self._topics.setdefault(msg.topic, deque())
+                if not q:
+                    self._ready.appendleft(msg.topic)
+                q.appendleft(msg)
+                self._pinned.add(id(msg))
+        self._inflight.clear()

@@ -220,6 +220,8 @@ _HANDLERS = {
     m2.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: _named_value_float,
     m2.MAVLINK_MSG_ID_STATUSTEXT: _statustext,
 }
+HANDLED_MESSAGES = frozenset(_HANDLERS)
+"""Message ids :meth:`VehicleView.update` uses (the bridge decodes no others)."""
 
 
 @dataclass(slots=True)

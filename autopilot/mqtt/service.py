@@ -24,8 +24,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import aiomqtt
+import paho.mqtt.client as mqtt
 
 from autopilot.mqtt.core import Address, BridgeCore, CoreConfig
+from autopilot.mqtt.outbox import Message
 from autopilot.mqtt.urls import BrokerUrl, MavlinkUrl
 
 log = logging.getLogger("mavlink_mqtt")
@@ -34,6 +36,7 @@ TICK_S = 0.02
 BACKOFF_FIRST_S = 0.5
 BACKOFF_MAX_S = 10.0
 PUBLISH_TIMEOUT_S = 5.0
+IN_FLIGHT = 20  # QoS 1 publishes awaiting PUBACK (Mosquitto's max_inflight_messages default)
 _AUTH_CODES = {4, 5, 134, 135}  # MQTT 3.1.1 CONNACK 4/5 and their MQTT 5 reason codes
 
 
@@ -196,12 +199,15 @@ class Bridge:
                 await asyncio.wait_for(stop.wait(), delay)
 
     async def _serve(self, client: aiomqtt.Client, stop: asyncio.Event) -> None:
-        async with asyncio.TaskGroup() as tg:
-            drain = tg.create_task(self._drain(client))
-            receive = tg.create_task(self._receive(client))
-            await stop.wait()
-            receive.cancel()
-            drain.cancel()
+        try:
+            async with asyncio.TaskGroup() as tg:
+                drain = tg.create_task(self._drain(client, tg))
+                receive = tg.create_task(self._receive(client))
+                await stop.wait()
+                receive.cancel()
+                drain.cancel()
+        finally:
+            self.core.outbox.requeue()  # whatever the broker did not confirm goes out next session
 
     async def _receive(self, client: aiomqtt.Client) -> None:
         async for m in client.messages:
@@ -211,19 +217,40 @@ class Bridge:
             )
             self.wake.set()
 
-    async def _drain(self, client: aiomqtt.Client) -> None:
+    async def _drain(self, client: aiomqtt.Client, tg: asyncio.TaskGroup) -> None:
+        """Publish from the outbox: QoS 0 straight to paho (nothing to confirm), QoS 1 with up to
+        ``IN_FLIGHT`` PUBACKs outstanding (tasks start in creation order, so each topic keeps its order)."""
         outbox = self.core.outbox
+        paho = client._client
+        window = asyncio.Semaphore(IN_FLIGHT)
+        burst = 0
         while True:
-            msg = outbox.peek()
+            msg = outbox.take()
             if msg is None:
+                burst = 0
                 self.wake.clear()
                 await self.wake.wait()
                 continue
-            # the message stays in the outbox until the broker has it (QoS 1: PUBACK)
+            if msg.qos == 0:
+                info = paho.publish(msg.topic, msg.payload, 0, msg.retain)
+                if info.rc != mqtt.MQTT_ERR_SUCCESS:
+                    raise aiomqtt.MqttCodeError(info.rc, "Could not publish message")
+                outbox.done(msg)
+            else:
+                await window.acquire()
+                tg.create_task(self._confirmed(client, msg, window))
+            burst += 1
+            if burst % 64 == 0:
+                await asyncio.sleep(0)  # a long backlog must not starve the MAVLink socket
+
+    async def _confirmed(self, client: aiomqtt.Client, msg: Message, window: asyncio.Semaphore) -> None:
+        try:
             await client.publish(
                 msg.topic, msg.payload, qos=msg.qos, retain=msg.retain, timeout=PUBLISH_TIMEOUT_S
             )
-            outbox.done(msg)
+            self.core.outbox.done(msg)
+        finally:
+            window.release()
 
     async def _goodbye(self, client: aiomqtt.Client) -> None:
         """Clean exit: say ``offline`` ourselves (the will is only sent for an unclean end)."""

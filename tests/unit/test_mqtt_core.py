@@ -83,7 +83,7 @@ def test_outbox_drops_oldest_per_topic_counts_it_and_never_drops_acks() -> None:
     assert box.counters.dropped == {"position": 2}
     assert box.counters.superseded == 1
     out = []
-    while (m := box.peek()) is not None:
+    while (m := box.take()) is not None:
         out.append((m.topic, m.payload))
         box.done(m)
     acks = [p for t, p in out if t.endswith("command_ack")]
@@ -93,22 +93,24 @@ def test_outbox_drops_oldest_per_topic_counts_it_and_never_drops_acks() -> None:
     assert len(box) == 0
 
 
-def test_outbox_never_drops_the_message_being_published() -> None:
+def test_outbox_in_flight_and_requeued_messages_are_never_dropped_so_the_count_stays_exact() -> None:
     box = Outbox(2)
     box.put(Message("t", b"0", 1, stream="s"))
     box.put(Message("t", b"1", 1, stream="s"))
-    head = box.peek()  # handed to the client; the connection then hangs
+    head = box.take()  # handed to the client; the connection then hangs
     for i in range(2, 6):
         box.put(Message("t", str(i).encode(), 1, stream="s"))
-    assert head is not None
-    box.done(head)
+    assert head is not None and box.counters.dropped == {"s": 3}  # 1, 2, 3; 4 and 5 kept
+    box.requeue()  # the session broke: "0" may or may not have reached the broker
+    for i in range(6, 9):
+        box.put(Message("t", str(i).encode(), 1, stream="s"))
     rest = []
-    while (m := box.peek()) is not None:
+    while (m := box.take()) is not None:
         rest.append(m.payload)
         box.done(m)
-    # what was dropped is exactly what no consumer will see: 1, 2, 3, 4 minus the newest kept
-    assert rest == [b"5"]
-    assert box.counters.dropped == {"s": 4}
+    assert rest == [b"0", b"7", b"8"]  # "0" pinned, beside the two newest (the capacity)
+    assert box.counters.dropped == {"s": 6}  # exactly 1..6: what no consumer will see
+    assert box.counters.published == 3
 
 
 def test_commands_parse_with_reasons() -> None:
@@ -212,7 +214,7 @@ class _Vehicle:
 
 def _drain(core: BridgeCore) -> list[tuple[str, dict[str, object]]]:
     out = []
-    while (m := core.outbox.peek()) is not None:
+    while (m := core.outbox.take()) is not None:
         out.append((m.topic, json.loads(m.payload)))
         core.outbox.done(m)
     return out
