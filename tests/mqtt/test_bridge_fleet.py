@@ -234,3 +234,107 @@ async def test_three_vehicles_telemetry_commands_tunnel_acl_and_last_will(
                 await op.wait_for(lambda: op.latest("bridge/status")["status"] == "offline", 15.0, "the will")  # type: ignore[index]
         finally:
             bridge.kill()
+
+
+OUTAGE_S = 30.0
+BUFFER = 40  # per topic: position at 5 Hz overflows it in 8 s of the outage, health at 1 Hz does not
+
+
+async def test_broker_outage_of_30_s_is_survived_with_exact_drop_counts(
+    mosquitto: Mosquitto, tmp_path: Path
+) -> None:
+    port = free_udp_port()
+    topics = [
+        "mavlink/+/telemetry/position",
+        "mavlink/+/telemetry/health",
+        "mavlink/+/telemetry/state",
+        "mavlink/bridge/status",
+        "mavlink/+/command_ack",
+    ]
+    with fleet(tmp_path, port):
+        bridge = _bridge(mosquitto, port, "--buffer", str(BUFFER))
+        try:
+            # a persistent session (clean_session False): the broker keeps queueing for it across its restart
+            async with operator(mosquitto, topics, identifier="outage-op", clean_session=False) as op:
+                await op.wait_for(
+                    lambda: all(op.latest(f"{s}/telemetry/state") for s in SYSIDS), 120.0, "3 vehicles"
+                )
+                await asyncio.gather(*(_take_off(op, s, 4.0) for s in SYSIDS))
+                await op.wait_for(
+                    lambda: all(
+                        op.latest(f"{s}/telemetry/state")["mode"] == "AUTO.LOITER"  # type: ignore[index]
+                        for s in SYSIDS
+                    ),
+                    10.0,
+                    "all three holding",
+                )
+                before = {s: op.latest(f"{s}/telemetry/health") for s in SYSIDS}
+                t0_ms = {s: op.latest(f"{s}/telemetry/state")["time_boot_ms"] for s in SYSIDS}  # type: ignore[index]
+                history = {t: list(h) for t, h in op.history.items()}
+            mosquitto.stop()
+            # the stimulus: 30 s without a broker, the bridge buffering (its process must live through it)
+            loop = asyncio.get_running_loop()
+            deadline = loop.time() + OUTAGE_S
+            while loop.time() < deadline:
+                assert bridge.returncode is None, bridge.text()[-2000:]
+                await asyncio.sleep(0.5)
+            mosquitto.start()
+            async with operator(mosquitto, topics, identifier="outage-op", clean_session=False) as op2:
+                for t, h in history.items():
+                    op2.history[t] = h + op2.history.get(t, [])  # one timeline across both sessions
+                last = {s: op2.seqs(f"{s}/telemetry/position")[-1] for s in SYSIDS}
+                await op2.wait_for(
+                    lambda: all(op2.seqs(f"{s}/telemetry/position")[-1] > last[s] + 20 for s in SYSIDS),
+                    60.0,
+                    "live positions after the reconnection",
+                )
+                status = await op2.wait_for(
+                    lambda: (
+                        (b := op2.latest("bridge/status"))
+                        and b["reconnects"] == 1
+                        and b["buffered"] < 10
+                        and b
+                    ),
+                    30.0,
+                    "a bridge status after the flush",
+                )
+                gaps = 0
+                for s in SYSIDS:
+                    seqs = sorted(set(op2.seqs(f"{s}/telemetry/position")))
+                    missing = [n for n in range(seqs[0], seqs[-1] + 1) if n not in set(seqs)]
+                    # one contiguous hole, where the buffer overflowed; everything after it arrived
+                    assert missing == list(range(missing[0], missing[0] + len(missing))), (s, missing)
+                    assert len(missing) > OUTAGE_S * 5 - BUFFER - 20, (s, len(missing))
+                    gaps += len(missing)
+                    health = sorted(set(op2.seqs(f"{s}/telemetry/health")))
+                    assert health == list(range(health[0], health[-1] + 1)), (s, "health has a gap")
+                    states = [
+                        p
+                        for p in op2.history[f"mavlink/{s}/telemetry/state"]
+                        if p["time_boot_ms"] >= t0_ms[s]
+                    ]
+                    assert len(states) > 40 and {p["mode"] for p in states} == {"AUTO.LOITER"}, states[-3:]
+                    assert all(p["armed"] and p["in_air"] for p in states)  # hovering throughout: no failsafe
+                    after = op2.latest(f"{s}/telemetry/health")
+                    assert after is not None and before[s] is not None
+                    # E6: the outage does not show in the controller's loop (cumulative p99, +1 ms at most)
+                    assert after["loop_late_p99_us"] - before[s]["loop_late_p99_us"] <= 1000.0, (
+                        before[s],
+                        after,
+                    )
+                p99 = {
+                    s: (
+                        before[s]["loop_late_p99_us"],
+                        op2.latest(f"{s}/telemetry/health")["loop_late_p99_us"],
+                    )  # type: ignore[index]
+                    for s in SYSIDS
+                }
+                print(
+                    f"outage {OUTAGE_S:.0f} s: position holes {gaps}, counters {status['dropped']}, "
+                    f"reconnects {status['reconnects']}, loop p99 before/after [µs] {p99}"
+                )
+                assert status["dropped"].get("position") == gaps, (status, gaps)
+                assert status["dropped"].get("health", 0) == 0
+                await asyncio.gather(*(_land(op2, s) for s in SYSIDS))
+        finally:
+            bridge.kill()
