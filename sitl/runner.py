@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import ctypes
 import re
 import signal
 import sys
@@ -23,6 +24,20 @@ from typing import Any
 
 from autopilot.home import ENV_VARS, Lla, format_home
 from sitl.sensors import DEFAULT_HOME
+
+
+def _die_with_parent() -> None:
+    """In the forked child: ask Linux for SIGTERM when ``sitl run`` dies, however it dies.
+
+    Ctrl-C and SIGTERM stop the children in order; a SIGKILL of ``sitl run`` (a test's cleanup, the OOM
+    killer) would otherwise leave them flying under init, holding their fixed ports (PR_SET_PDEATHSIG).
+    """
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+
+
+_PR_SET_PDEATHSIG = 1
+_DIE_WITH_PARENT = _die_with_parent if sys.platform == "linux" else None
 
 HOME_HELP = (
     "LAT,LON,ALT [deg, deg, m AMSL] of the home, anywhere on Earth (--home=-33.87,151.21,40 and "
@@ -164,7 +179,10 @@ async def start_pair(
     if duration_s:
         plant_cmd += ["--duration", str(duration_s + 1.0)]  # the plant outlives the controller's duration
     plant = await asyncio.create_subprocess_exec(
-        *plant_cmd, stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE
+        *plant_cmd,
+        stdout=asyncio.subprocess.PIPE,
+        stderr=asyncio.subprocess.PIPE,
+        preexec_fn=_DIE_WITH_PARENT,
     )
     assert plant.stdout is not None
     assert plant.stderr is not None
@@ -185,7 +203,9 @@ async def start_pair(
     if duration_s:
         ap_cmd += ["--duration", str(duration_s)]
     ap_cmd += ap_extra + list(autopilot_args)
-    autopilot = await asyncio.create_subprocess_exec(*ap_cmd, stderr=asyncio.subprocess.PIPE)
+    autopilot = await asyncio.create_subprocess_exec(
+        *ap_cmd, stderr=asyncio.subprocess.PIPE, preexec_fn=_DIE_WITH_PARENT
+    )
     assert autopilot.stderr is not None
     loop = asyncio.get_running_loop()
     found: dict[str, asyncio.Future[str]] = {

@@ -30,14 +30,14 @@ class Message:
         payload: bytes to publish.
         qos: 0 or 1.
         retain: the broker keeps it for late subscribers.
-        stream: the counter it is charged to when dropped (``ack``, ``state`` or a telemetry stream).
+        stream: the counter it is charged to when dropped (``ack``, ``retained`` or a telemetry stream).
     """
 
     topic: str
     payload: bytes
     qos: int
     retain: bool = False
-    stream: str = "state"
+    stream: str = "retained"
 
 
 @dataclass(slots=True)
@@ -136,7 +136,7 @@ class Outbox:
         for msg in reversed(list(self._inflight.values())):
             if msg.stream == "ack":
                 self._acks.appendleft(msg)
-            elif msg.retain and msg.stream == "state":
+            elif msg.stream == "retained":
                 if msg.topic in self._state:
                     self.counters.superseded += 1  # a newer state was queued meanwhile
                 else:

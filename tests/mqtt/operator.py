@@ -30,6 +30,7 @@ class Operator:
         self.prefix = prefix
         self.history: dict[str, list[Json]] = defaultdict(list)
         self.retained: dict[str, bool] = {}
+        self.arrivals: dict[str, list[float]] = defaultdict(list)  # CLOCK_MONOTONIC at receipt [ms]
         self.acks: dict[str, Json] = {}
         self._changed = asyncio.Condition()
 
@@ -50,6 +51,7 @@ class Operator:
             except ValueError:
                 payload = {"raw": m.payload}
             topic = m.topic.value
+            self.arrivals[topic].append(time.clock_gettime(time.CLOCK_MONOTONIC) * 1000.0)
             self.retained[topic] = bool(m.retain)
             self.history[topic].append(payload)
             if topic.endswith("/command_ack") and isinstance(payload, dict) and payload.get("id"):

@@ -38,7 +38,8 @@ M_PER_DEG_LAT = 111_320.0
 
 @contextmanager
 def fleet(tmp_path: Path, gcs_port: int) -> Iterator[Child]:
-    """``sitl run --count 3`` with every ground link sending to ``gcs_port``; Ctrl-C at the end."""
+    """``sitl run --count 3`` in real time (plant paced by the wall clock, autopilots on their own wall
+    clocks, as in PX4 SITL without lockstep), every ground link sending to ``gcs_port``; Ctrl-C at the end."""
     cmd = [
         PYTHON,
         "-m",
@@ -53,6 +54,7 @@ def fleet(tmp_path: Path, gcs_port: int) -> Iterator[Child]:
         "--log-dir",
         str(tmp_path / "fleet"),
         f"--autopilot-arg=--gcs-remote=127.0.0.1:{gcs_port}",
+        "--autopilot-arg=--clock=wall",  # real time on both sides: the loop lateness is real
     ]
     # its own process group, so that a failing test's kill() takes the six vehicle processes with it
     run = Child("sitl run --count 3", cmd, cwd=REPO, new_session=True)

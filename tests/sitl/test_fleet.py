@@ -7,7 +7,9 @@ own home on the 5 m grid. Ctrl-C stops all six processes, and each vehicle has i
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 import signal
 import socket
 import time
@@ -97,3 +99,24 @@ def test_grid_and_file_homes(tmp_path: Path) -> None:
     path.write_text("47.0,8.0\n", encoding="utf-8")
     with pytest.raises(ValueError, match="line 1"):
         read_homes(path, 1)
+
+
+def test_vehicle_processes_die_with_a_killed_sitl_run(tmp_path: Path) -> None:
+    """SIGKILL of ``sitl run`` (no chance to stop its children) still ends the plant and the autopilot."""
+    args = ["-m", "sitl.cli", "run", "--instance", "50", "--speed-factor", "1", "--log-dir", str(tmp_path)]
+    run = spawn(args, "sitl run")
+    children: list[int] = []
+    try:
+        run.wait_line(r"^autopilot: GCS link", 60.0, stream="out")
+        children = _descendants(run.pid)
+        assert len(children) == 2, children
+        run.signal(signal.SIGKILL)
+        deadline = time.monotonic() + 20.0
+        while [pid for pid in children if _alive(pid)] and time.monotonic() < deadline:
+            time.sleep(0.05)  # polling a condition (the processes' exits) with a deadline
+        assert not [pid for pid in children if _alive(pid)]
+    finally:
+        run.kill()
+        for pid in children:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)

@@ -279,3 +279,20 @@ def test_core_commands_go_out_and_acks_come_back_with_the_request_id() -> None:
     assert acks[1]["result"] == "PARSE_ERROR" and "JSON" in str(acks[1]["error"])
     assert acks[2]["result"] == "NO_VEHICLE"
     assert acks[3]["result"] == "STALE" and acks[3]["id"] == "old"
+
+
+def test_outbox_requeue_keeps_acks_in_order_and_lets_a_newer_state_supersede() -> None:
+    box = Outbox(10)
+    box.put_ack(Message("a", b"1", 1, stream="ack"))
+    box.put_ack(Message("a", b"2", 1, stream="ack"))
+    box.put_state(Message("s", b"old", 1, True))
+    taken = [box.take(), box.take(), box.take()]
+    assert [m.payload for m in taken if m] == [b"1", b"2", b"old"]
+    box.put_state(Message("s", b"new", 1, True))  # the state changed while "old" was unconfirmed
+    box.requeue()
+    again = []
+    while (m := box.take()) is not None:
+        again.append(m.payload)
+        box.done(m)
+    assert again == [b"1", b"2", b"new"]
+    assert len(box) == 0 and box.counters.superseded == 1
