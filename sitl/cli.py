@@ -21,7 +21,7 @@ from sitl.bridge import run_plant
 from sitl.demo import add_arguments as add_demo_arguments
 from sitl.demo import run_demo
 from sitl.faults import Fault, FaultError, parse_fault
-from sitl.fleet import MAX_COUNT, fleet_dirs, grid_homes, read_homes
+from sitl.fleet import MAX_COUNT, fleet_dirs, fleet_params_file, grid_homes, read_homes
 from sitl.link_faults import LinkFault, is_link_fault, parse_link_fault
 from sitl.plant_config import PlantConfig
 from sitl.runner import HOME_HELP, ChildStartError, ProcessPair, start_pair
@@ -208,6 +208,8 @@ async def _run_both(args: argparse.Namespace) -> int:
     line = where.describe(lockstep=lockstep)
     if line is not None:
         print(line, flush=True)
+    # a user's own --params (in --autopilot-arg, which comes after) replaces the fleet's file
+    fleet_args = (f"--params={fleet_params_file(log_dir)}",) if count > 1 else ()
     pairs: list[ProcessPair] = []
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
@@ -229,7 +231,7 @@ async def _run_both(args: argparse.Namespace) -> int:
                 no_noise=args.no_noise,
                 script=args.script,
                 duration_s=args.duration,
-                autopilot_args=tuple(args.autopilot_arg),
+                autopilot_args=fleet_args + tuple(args.autopilot_arg),
                 ephemeral_links=False,
                 faults=tuple(args.fault),
             )

@@ -60,3 +60,21 @@ def read_homes(path: Path, count: int) -> list[Lla]:
 def fleet_dirs(log_dir: Path, count: int) -> list[Path]:
     """Where each vehicle logs: ``log_dir`` itself for one vehicle, ``log_dir/vehicle-i`` for more."""
     return [log_dir] if count == 1 else [log_dir / f"vehicle-{i}" for i in range(count)]
+
+
+FLEET_PARAMS = {"LOOP_SPIN_MAX_US": 300}
+"""Parameters every autopilot of a fleet (K > 1) starts with, before the user's own ``--params``.
+
+A wall-clock autopilot widens its early wake-up when timer wake-ups come late, up to polling a whole
+period; in a fleet the lateness comes from the other vehicles, so one that polls takes a core from them
+and they all end up polling. Measured on 2 cores, K = 3, 250 Hz: worst p99 5 200 µs and 630 overruns
+with the adaptive margin; K = 4 with it fixed at LOOP_SPIN_US (300 µs): worst p99 811 µs, 1 overrun.
+"""
+
+
+def fleet_params_file(log_dir: Path) -> Path:
+    """Write :data:`FLEET_PARAMS` as a parameter file in ``log_dir`` and return its path."""
+    log_dir.mkdir(parents=True, exist_ok=True)
+    path = log_dir / "fleet-params.toml"
+    path.write_text("".join(f"{k} = {v}\n" for k, v in FLEET_PARAMS.items()), encoding="utf-8")
+    return path
