@@ -63,8 +63,9 @@ async def _round_trips(op: Operator, sysids: list[int], n: int) -> list[float]:
         for sysid in sysids:
             t0 = time.perf_counter()
             ack = await op.command(sysid, "set_mode", 10.0, mode="AUTO.LOITER")
-            if ack["result"] == "ACCEPTED":
-                rtts.append((time.perf_counter() - t0) * 1000.0)
+            if ack["result"] != "ACCEPTED":
+                raise RuntimeError(f"set_mode to {sysid}: {ack}")
+            rtts.append((time.perf_counter() - t0) * 1000.0)
     return rtts
 
 
@@ -136,8 +137,7 @@ class _Synthetic(asyncio.DatagramProtocol):
         self.transport: asyncio.DatagramTransport | None = None
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
-        assert isinstance(transport, asyncio.DatagramTransport)
-        self.transport = transport
+        self.transport = transport  # type: ignore[assignment]
 
     def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
         for msg in self.codec.decode_datagram(data):
@@ -152,6 +152,22 @@ class _Synthetic(asyncio.DatagramProtocol):
             self.transport.sendto(self.codec.encode(msg), to)
 
 
+async def _heartbeats(vehicles: list[_Synthetic], to: tuple[str, int]) -> None:
+    while True:
+        for v in vehicles:
+            v.send(
+                v.codec.mav.heartbeat_encode(
+                    m2.MAV_TYPE_QUADROTOR,
+                    m2.MAV_AUTOPILOT_PX4,
+                    m2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                    custom_mode(FlightMode.AUTO_LOITER),
+                    3,
+                ),
+                to,
+            )
+        await asyncio.sleep(1.0)
+
+
 async def latency_phase(broker: Mosquitto, k: int, seconds: float) -> dict[str, float]:
     """Synthetic vehicles, every position update published: MAVLink → subscriber latency."""
     port = free_udp_port()
@@ -162,6 +178,7 @@ async def latency_phase(broker: Mosquitto, k: int, seconds: float) -> dict[str, 
         "position=0",
         udp_port=port,
     )
+    bridge.wait_line("broker session up", 30.0)
     loop = asyncio.get_running_loop()
     vehicles = []
     for i in range(k):
@@ -173,35 +190,20 @@ async def latency_phase(broker: Mosquitto, k: int, seconds: float) -> dict[str, 
     lat: list[float] = []
     try:
         async with operator(broker, ["mavlink/+/telemetry/position", "mavlink/+/command_ack"]) as op:
-            t_end = time.monotonic() + seconds
-            next_hb = 0.0
+            hb = asyncio.create_task(_heartbeats(vehicles, to))
             counts = dict.fromkeys(range(k), 0)
+            t_end = time.monotonic() + seconds
             while time.monotonic() < t_end:
-                now = time.monotonic()
                 ms = int(time.clock_gettime(time.CLOCK_MONOTONIC) * 1000.0)
                 for i, v in enumerate(vehicles):
-                    if now >= next_hb:
-                        v.send(
-                            v.codec.mav.heartbeat_encode(
-                                m2.MAV_TYPE_QUADROTOR,
-                                m2.MAV_AUTOPILOT_PX4,
-                                m2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-                                custom_mode(FlightMode.AUTO_LOITER),
-                                3,
-                            ),
-                            to,
-                        )
-                    v.send(
-                        v.codec.mav.global_position_int_encode(
-                            ms, 473977420, 85455940, 490000, 2000, 0, 0, 0, 0
-                        ),
-                        to,
+                    pos = v.codec.mav.global_position_int_encode(
+                        ms, 473977420, 85455940, 490000, 2000, 0, 0, 0, 0
                     )
+                    v.send(pos, to)
                     counts[i] += 1
-                if now >= next_hb:
-                    next_hb = now + 1.0
                 await asyncio.sleep(0.1)
             rtts = await _round_trips(op, [v.codec.system_id for v in vehicles], 10)
+            hb.cancel()
             # latency of every position received, from the receive log the operator keeps
             for v in vehicles:
                 for p, t_rx in zip(
@@ -227,7 +229,7 @@ async def latency_phase(broker: Mosquitto, k: int, seconds: float) -> dict[str, 
 
 async def main_async(args: argparse.Namespace) -> None:
     with tempfile.TemporaryDirectory() as tmp:
-        broker = Mosquitto(Path(tmp) / "mosquitto")
+        broker = Mosquitto(Path(tmp) / "mosquitto", log_all=False)
         broker.start()
         try:
             lat = await latency_phase(broker, args.latency_vehicles, args.seconds)

@@ -17,6 +17,7 @@ import asyncio
 import contextlib
 import logging
 import random
+import socket
 import ssl
 import time
 import uuid
@@ -163,6 +164,8 @@ class Bridge:
             timeout=PUBLISH_TIMEOUT_S,
             will=aiomqtt.Will(self.core.status_topic, self.core.will_payload(), qos=1, retain=True),
             tls_context=tls_context(self.tls) if b.tls else None,
+            # one small message at a time: without this Nagle holds each until the broker's delayed ACK
+            socket_options=[(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)],
         )
 
     async def _sessions(self, stop: asyncio.Event) -> None:

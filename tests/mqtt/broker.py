@@ -170,6 +170,7 @@ class Mosquitto:
         use_mosquitto_passwd: bool = True,
         start_timeout: float = 15.0,
         stop_timeout: float = 10.0,
+        log_all: bool = True,
     ) -> None:
         """Prepare (but do not start) a broker whose files all live in `directory`.
 
@@ -196,6 +197,9 @@ class Mosquitto:
         self._tls_port = free_port(host)
         while self._tls_port == self._port:
             self._tls_port = free_port(host)
+        self._log_types = (
+            "all" if log_all else "error\nlog_type warning\nlog_type notice"
+        )  # benchmarks: quiet
         self._start_timeout = start_timeout
         self._stop_timeout = stop_timeout
         self._passwords: dict[str, str] = {user: secrets.token_urlsafe(16) for user in USERS}
@@ -496,8 +500,10 @@ persistence_file mosquitto.db
 max_queued_messages 10000
 
 log_dest file {self._log_file}
-log_type all
+log_type {self._log_types}
 connection_messages true
+# small messages go out at once (no Nagle delay waiting for the peer's ACK): telemetry latency
+set_tcp_nodelay true
 log_timestamp true
 log_timestamp_format %Y-%m-%dT%H:%M:%S
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import socket
 import time
 import uuid
 from collections import defaultdict
@@ -114,6 +115,7 @@ async def operator(
         password=password,
         identifier=identifier,
         clean_session=clean_session,
+        socket_options=[(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)],
     )
     async with client:
         op = Operator(client)
