@@ -176,7 +176,9 @@ class BridgeCore:
             log.info("vehicle %d seen at %s:%d", sysid, *addr)
             self._vehicle_status(vehicle)
             self._manifest()
-        if mid == m2.MAVLINK_MSG_ID_HEARTBEAT and msg.get_srcComponent() == vehicle.component_id:
+        if mid == m2.MAVLINK_MSG_ID_HEARTBEAT:
+            if msg.get_srcComponent() != vehicle.component_id:
+                return  # a camera's or gimbal's heartbeat says nothing about the flight controller
             vehicle.address = addr
             if not vehicle.online:
                 vehicle.online = True
@@ -189,8 +191,6 @@ class BridgeCore:
                 if outcome is not None:
                     self._ack(outcome)
             return
-        if mid == m2.MAVLINK_MSG_ID_HEARTBEAT and msg.get_srcComponent() != vehicle.component_id:
-            return  # a camera's or gimbal's heartbeat says nothing about the flight controller
         if mid == m2.MAVLINK_MSG_ID_STATUSTEXT and len(vehicle.view.statustexts) >= _MAX_STATUSTEXTS:
             vehicle.view.statustexts.pop(0)
             self.outbox.counters.dropped["statustext"] = self.outbox.counters.dropped.get("statustext", 0) + 1
