@@ -182,8 +182,13 @@ class Gcs:
 
     # exchanges
 
-    def exchange(self, *msgs: MAVLinkMessage, timeout_s: float = 3.0) -> list[MAVLinkMessage]:
+    def exchange(
+        self, *msgs: MAVLinkMessage, timeout_s: float = 3.0, one_datagram: bool = False
+    ) -> list[MAVLinkMessage]:
         """Send ``msgs`` then the PING sentinel; all the vehicle sent until the sentinel came back.
+
+        ``one_datagram`` packs ``msgs`` into a single datagram, so the vehicle handles them all in one
+        pass of its receive path, at one reading of its clock.
 
         A ground station's HEARTBEAT goes first when a second has passed since the last one, as a
         real one keeps its 1 Hz heartbeat (else the vehicle's data-link failsafe, on wall time, acts)."""
@@ -191,7 +196,10 @@ class Gcs:
         if time.monotonic() - self._heartbeat_sent_s >= 1.0:
             self.send(self.mav.heartbeat_encode(m2.MAV_TYPE_GCS, m2.MAV_AUTOPILOT_INVALID, 0, 0, 0))
             self._heartbeat_sent_s = time.monotonic()
-        self.send(*msgs)
+        if one_datagram:
+            self.send_raw(b"".join(self.codec.encode(m) for m in msgs))
+        else:
+            self.send(*msgs)
         self._ping_seq += 1
         seq = self._ping_seq
         self.send(self.mav.ping_encode(seq, seq, 0, 0))

@@ -331,20 +331,31 @@ _POSITION_ONLY = (0b111 << 3) | (0b111 << 6) | (1 << 10) | (1 << 11)  # type_mas
 
 def _stream_setpoints(v: Vehicle, north_east_down_m: tuple[float, float, float], seconds: float) -> int:
     """Position setpoints at 20 Hz of the vehicle's clock for ``seconds`` of it, as an offboard script
-    streams them; returns the vehicle time [ms] read just after the last one was answered."""
+    streams them; returns the vehicle time [ms] at which the last one arrived.
+
+    Each setpoint shares its datagram with a REQUEST_MESSAGE for ALTITUDE (a stream the test turned
+    off), so the ALTITUDE that answers carries the vehicle's clock of the pass that took the setpoint:
+    the arrival itself, not a later or earlier telemetry stamp (at 5x speed a few ms of host delay
+    are tens of ms of vehicle time)."""
     mav, gcs = v.gcs.mav, v.gcs
     end_ms = v.boot_ms + round(seconds * 1000)
+    request = gcs.command_long(m2.MAV_CMD_REQUEST_MESSAGE, m2.MAVLINK_MSG_ID_ALTITUDE)
     while True:
         setpoint = mav.set_position_target_local_ned_encode(
             0, 1, 1, m2.MAV_FRAME_LOCAL_NED, _POSITION_ONLY, *north_east_down_m, *(0.0,) * 8
         )
-        for msg in gcs.exchange(setpoint):  # answered: the vehicle has stamped it with its clock
+        arrived_ms = None
+        for msg in gcs.exchange(setpoint, request, one_datagram=True):
             boot = getattr(msg, "time_boot_ms", None)
             if isinstance(boot, int):
                 v.boot_ms = max(v.boot_ms, boot)
-        if v.boot_ms >= end_ms:
-            return v.boot_ms
-        due = v.boot_ms + 50
+            if msg.get_type() == "ALTITUDE":
+                arrived_ms = msg.time_usec // 1000
+        assert arrived_ms is not None, "REQUEST_MESSAGE(ALTITUDE) sent with the setpoint was not answered"
+        v.boot_ms = max(v.boot_ms, arrived_ms)
+        if arrived_ms >= end_ms:
+            return arrived_ms
+        due = arrived_ms + 50
         v.watch(lambda m, due=due: getattr(m, "time_boot_ms", 0) >= due, 5.0, "the next 50 ms")  # type: ignore[misc]
 
 
@@ -358,6 +369,8 @@ def test_offboard_loss_holds_without_deferral(
     gcs = v.gcs
     reply = gcs.command(m2.MAV_CMD_SET_MESSAGE_INTERVAL, m2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 4_000)
     assert reply.result == ACCEPTED, reply.describe()  # the vehicle's clock to one 250 Hz tick
+    quiet = gcs.command(m2.MAV_CMD_SET_MESSAGE_INTERVAL, m2.MAVLINK_MSG_ID_ALTITUDE, -1)
+    assert quiet.result == ACCEPTED, quiet.describe()  # ALTITUDE only as the answer of a request
     v.take_off(5.0)
     here = v.watch(lambda m: m.get_type() == "LOCAL_POSITION_NED", 5.0, "LOCAL_POSITION_NED")
     hover = (float(here.x), float(here.y), -5.0)
@@ -365,9 +378,11 @@ def test_offboard_loss_holds_without_deferral(
     offboard = gcs.set_mode(6)
     assert offboard.result == ACCEPTED, offboard.describe()
     last_ms = _stream_setpoints(v, hover, 2.0)
-    _, failsafe_ms, text = v.text("Failsafe: offboard lost", 10.0)
-    reaction_s = (failsafe_ms - last_ms) / 1000
-    # the STATUSTEXT is read with a 4 ms resolution of the vehicle's clock; the position loop runs at 50 Hz
+    _, _, text = v.text("Failsafe: offboard lost", 10.0)
+    # when it acted, on its own clock: its log line's stamp (telemetry polls on wall time, so at 5x the
+    # newest time_boot_ms beside the STATUSTEXT can be 20 ms of vehicle time old)
+    reaction_s = sim_time_of(v, "Failsafe: offboard lost") - last_ms / 1000
+    # both ends to 1 ms and one 250 Hz tick (sample time vs clock); the position loop runs at 50 Hz
     assert loss_s - 0.004 <= reaction_s <= loss_s + 2 * 0.020 + 0.004, (reaction_s, text)
     assert "return" not in text and "land" not in text, text  # COM_OBL_RC_ACT default: Hold
     v.mode(LOITER, 5.0)
