@@ -29,7 +29,7 @@ from autopilot.app_config import AppConfig
 from autopilot.clock import ClockResetError, LockstepClock, WallClock
 from autopilot.core import FlightCore
 from autopilot.flight_log import FlightLog
-from autopilot.health import LoopHealth
+from autopilot.health import LoopHealth, PaceLateness
 from autopilot.mavlink.codec import MavlinkCodec
 from autopilot.mavlink.commands.failure import attach_failures
 from autopilot.mavlink.encoders import event_severity
@@ -81,6 +81,9 @@ class FlightController:
             LockstepClock() if config.lockstep else loop_wall_clock(p, self.core.period_us)
         )
         self.health = LoopHealth(self.core.period_us)
+        # lockstep paced by the plant: the ticks' lateness against that multiple of real time
+        paced = config.lockstep and config.pace_factor > 0.0
+        self.pace = PaceLateness(config.pace_factor, self.core.period_us) if paced else None
         self.flight_log = FlightLog() if config.log_dir is not None else None
         if self.flight_log is not None:
             self.core.row_sink = self.flight_log.record
@@ -183,9 +186,13 @@ class FlightController:
             except ClockResetError:
                 next_us = clock.now_us()
                 core.restart_schedule()
+                if self.pace is not None:
+                    self.pace.restart()
                 continue
             now_us = clock.now_us()
             self.health.record(next_us, now_us)
+            if self.pace is not None:
+                self.pace.record(now_us, time.monotonic_ns() // 1000)
             sim.send_actuators(core.control(now_us))
             # after the output, off the critical path: the estimator's filter work, the position loop
             events = core.after_output(now_us)
@@ -280,6 +287,8 @@ class FlightController:
             "exit_reason": self.exit_reason,
             "sim_time_s": self.core.sim_time_s,
             "loop_health": asdict(self.health.report()),
+            # lockstep at --pace-factor F: the same ticks against F x real time (None otherwise)
+            "pace_health": asdict(self.pace.health.report()) if self.pace is not None else None,
             "sim_link": asdict(self.sim.counters),
             "codec": asdict(self.sim.codec.stats),
             # per ground link: datagrams, refused frames by kind, texts dropped by the rate limit,

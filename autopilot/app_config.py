@@ -35,6 +35,8 @@ class AppConfig:
         origin_lla: geodetic origin of the local frame ``(lat [deg], lon [deg], alt [m AMSL])``, as
             PX4's ``commander set_ekf_origin`` sets it (None: the first GPS fix; with ``ground_truth``
             the first truth sample).
+        pace_factor: in lockstep, the plant's speed factor F (0: none, or as fast as it goes); F > 0
+            also measures each tick's start against F × real time (:class:`autopilot.health.PaceLateness`).
         signing_key: the MAVLink 2 signing key file (:mod:`autopilot.mavlink.signing`; None: no file,
             signing only from a SETUP_SIGNING over a secure link, not kept).
     """
@@ -55,3 +57,4 @@ class AppConfig:
     busy_poll_us: int = 0
     origin_lla: tuple[float, float, float] | None = None
     signing_key: Path | None = None
+    pace_factor: float = 0.0

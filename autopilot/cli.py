@@ -142,6 +142,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="lockstep: run on simulated time from HIL_SENSOR; wall: run on the wall clock",
     )
     ap.add_argument(
+        "--pace-factor",
+        type=float,
+        default=0.0,
+        metavar="F",
+        help=(
+            "lockstep: the plant's --speed-factor; F > 0 also measures each tick's lateness against "
+            "F x real time (summary.json pace_health; sitl run passes it)"
+        ),
+    )
+    ap.add_argument(
         "--rate", type=int, choices=[250, 500, 1000], help="attitude loop rate [Hz] (LOOP_ATT_HZ)"
     )
     ap.add_argument(
@@ -232,6 +242,8 @@ def config_from_args(args: argparse.Namespace, environ: Mapping[str, str] | None
         raise CliError(str(exc)) from None
     if args.duration is not None and not args.duration > 0:
         raise CliError("--duration must be > 0")
+    if not 0.0 <= args.pace_factor < float("inf"):
+        raise CliError(f"--pace-factor must be a number >= 0, got {args.pace_factor}")
     try:
         origin = resolve_home(args.home, os.environ if environ is None else environ)
     except HomeError as exc:
@@ -252,6 +264,7 @@ def config_from_args(args: argparse.Namespace, environ: Mapping[str, str] | None
         busy_poll_us=args.busy_poll_us,
         origin_lla=origin,
         signing_key=_signing_key(args),
+        pace_factor=args.pace_factor,
     )
 
 

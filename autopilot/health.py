@@ -101,3 +101,41 @@ class LoopHealth:
             stalls=self.stalls,
             period_us=self.period_us,
         )
+
+
+class PaceLateness:
+    """Lockstep ticks against the wall clock: how late each starts against ``factor`` × real time.
+
+    A lockstep loop is never late on its own clock (it ticks on each sample), yet when the plant paces
+    itself to ``factor`` × real time (its ``--speed-factor``) a tick can still start late against that
+    schedule: the plant published late, or this process waited for a CPU. The schedule is anchored at
+    the earliest tick seen: each tick's offset ``wall − sim / factor`` is compared with the smallest
+    offset so far, so a tick's lateness is how much later than the best one it ran. A vehicle that falls
+    behind real time for good shows that as lateness growing without bound, as it should.
+    """
+
+    __slots__ = ("_best_us", "factor", "health")
+
+    def __init__(self, factor: float, period_us: int) -> None:
+        """``factor``: the plant's speed factor (> 0); ``period_us``: the loop's period [µs].
+
+        Raises:
+            ValueError: ``factor`` is not a positive finite number.
+        """
+        if not (0.0 < factor < float("inf")):
+            raise ValueError(f"pace factor must be a positive number, got {factor}")
+        self.factor = factor
+        self.health = LoopHealth(period_us)
+        self._best_us: float | None = None
+
+    def record(self, sim_us: int, wall_us: int) -> None:
+        """One tick at simulated ``sim_us`` that started at wall ``wall_us`` (both [µs])."""
+        due_offset = sim_us / self.factor
+        offset = wall_us - due_offset
+        if self._best_us is None or offset < self._best_us:
+            self._best_us = offset
+        self.health.record(round(self._best_us + due_offset), wall_us)
+
+    def restart(self) -> None:
+        """A new timeline (the simulator restarted): anchor the schedule afresh."""
+        self._best_us = None

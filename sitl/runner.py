@@ -202,6 +202,8 @@ async def start_pair(
         ap_cmd += ["--script", script]
     if duration_s:
         ap_cmd += ["--duration", str(duration_s)]
+    if speed_factor > 0.0:
+        ap_cmd += ["--pace-factor", str(speed_factor)]  # a lockstep autopilot's lateness vs real time
     ap_cmd += ap_extra + list(autopilot_args)
     autopilot = await asyncio.create_subprocess_exec(
         *ap_cmd, stderr=asyncio.subprocess.PIPE, preexec_fn=_DIE_WITH_PARENT

@@ -25,10 +25,13 @@ vehicles, while the later ones start, included; ``startup`` says how long that w
 (``--rt-clocks wall``) the autopilots run ``--clock=wall`` at 250 Hz: their tick lateness (p50/p99/max,
 overruns) is that of a real flight controller. ``sitl run`` alone leaves the autopilot on its default
 lockstep clock even at speed factor 1 (it ticks on each HIL_SENSOR, the plant waits for the answer and
-paces itself to the wall clock), where lateness is 0 by construction: ``--rt-clocks lockstep`` measures
-that configuration too, held to keeping real time only. Per K: worst and median p99 across vehicles,
-worst max lateness, total overruns, how many autopilots ended polling (their spin margin reached the whole
-period: ``autopilot.clock.SpinMargin``), the slowest vehicle's sim seconds / wall seconds, CPU in cores.
+paces itself to the wall clock), the way PX4 runs with Gazebo: on its own clock it is never late, so
+``sitl run`` gives it ``--pace-factor 1`` and it reports each tick's start against the real-time
+schedule (``pace_health``: against its earliest tick, so plant, delivery and CPU waits all count):
+``--rt-clocks lockstep`` measures that configuration with the same budget. Per K: worst and median
+p99 across vehicles, worst max lateness, total overruns, how many autopilots ended polling (their spin
+margin reached the whole period: ``autopilot.clock.SpinMargin``), the slowest vehicle's sim seconds /
+wall seconds, CPU in cores.
 K passes when every autopilot's p99 <= 1000 µs, every vehicle kept real time (sim/wall >= 0.99) and no
 plant lost its controller; "vehicles at real time" is the largest K that passed with every smaller K
 tried. The sweep stops after a K that fails clearly (p99 > 2 ms, sim/wall < 0.95, or a vehicle not up
@@ -102,6 +105,7 @@ class Vehicle:
     controller_losses: int
     exit_reason: str
     final_alt_m: float
+    paced: bool = False  # lateness from pace_health: lockstep ticks against real time
 
     @property
     def keep_up(self) -> float:
@@ -195,7 +199,10 @@ def fleet_command(
 
 def _vehicle(folder: Path, up_s: float, who: Child) -> Vehicle:
     summary, plant = read_json(folder / "summary.json", who), read_json(folder / "plant.json", who)
-    health = summary["loop_health"]
+    # a lockstep autopilot paced to real time: its ticks against the wall-clock schedule (sitl run gives it
+    # --pace-factor); on its own clock it is never late
+    paced = isinstance(summary.get("pace_health"), dict)
+    health = summary["pace_health"] if paced else summary["loop_health"]
     return Vehicle(
         up_s=up_s,
         sim_s=float(summary["sim_time_s"]),
@@ -211,6 +218,7 @@ def _vehicle(folder: Path, up_s: float, who: Child) -> Vehicle:
         controller_losses=int(plant.get("controller_losses", 0)),
         exit_reason=str(summary.get("exit_reason", "?")),
         final_alt_m=last_truth_alt(folder / "flight.csv"),
+        paced=paced,
     )
 
 
@@ -292,7 +300,9 @@ def run_fleet(
 
 
 def judge(run: FleetRun, *, wall_clock: bool) -> Verdict:
-    """The budget: every p99 (wall clock only), every vehicle keeping real time, no controller lost."""
+    """The budget: every p99 (wall clock, or lockstep against real time), every vehicle keeping real
+    time, no controller lost."""
+    wall_clock = wall_clock or all(v.paced for v in run.vehicles)
     worst_p99 = max(v.p99_us for v in run.vehicles)
     slowest = min(v.keep_up for v in run.vehicles)
     losses = sum(v.controller_losses for v in run.vehicles)
@@ -318,6 +328,7 @@ def rt_line(run: FleetRun, verdict: Verdict, *, wall_clock: bool) -> str:
     """One row of the real-time table."""
     vs = run.vehicles
     med = statistics.median
+    wall_clock = wall_clock or all(v.paced for v in vs)
 
     def lat(value: float, width: int) -> str:
         return f"{value:{width}.0f}" if wall_clock else f"{'n/a':>{width}s}"
@@ -467,7 +478,7 @@ def main(argv: list[str] | None = None) -> int:
     _legend()
     print()
     for clock, n in results.items():
-        what = "p99 <= 1000 µs and real time" if clock == "wall" else "real time (lateness n/a)"
+        what = "p99 <= 1000 µs and real time" + ("" if clock == "wall" else ", ticks against the wall clock")
         met = "target met" if n >= TARGET_VEHICLES else "target NOT met"
         print(f"vehicles at real time, autopilot {clock} clock ({what}): {n}")
         print(f"  target >= {TARGET_VEHICLES}: {met}")

@@ -12,7 +12,6 @@ faster or slower than real time.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 import time
 from collections.abc import Callable, Sequence
@@ -156,5 +155,6 @@ class GroundInterface:
         while not stop.is_set():
             if wall_us() - self._last_poll_us > 4 * POLL_PERIOD_S * 1e6:
                 self.poll_if_due()  # the control loop is not running (no simulator yet, or lost)
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(stop.wait(), 2 * POLL_PERIOD_S)
+            # a plain sleep: wait_for(stop.wait()) would create and cancel a task 100 times a second,
+            # and a stop is noticed within the period anyway
+            await asyncio.sleep(2 * POLL_PERIOD_S)

@@ -348,8 +348,7 @@ class SimLink:
     async def watchdog_task(self, stop: asyncio.Event) -> None:
         """Report the simulator lost after ``sim_timeout_s`` of wall-clock silence."""
         while not stop.is_set():
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(stop.wait(), _WATCHDOG_PERIOD_S)
+            await asyncio.sleep(_WATCHDOG_PERIOD_S)  # not wait_for(stop.wait()): no task per period
             last = self._last_wall_s
             if last is None or self._lost:
                 continue

@@ -8,6 +8,7 @@ own home on the 5 m grid. Ctrl-C stops all six processes, and each vehicle has i
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import os
 import signal
@@ -79,8 +80,28 @@ def test_three_vehicles_fly_seen_by_one_ground_station_and_stop_together(tmp_pat
         gcs.close()
     assert not [pid for pid in children if _alive(pid)]
     for i in range(3):
-        assert (tmp_path / f"vehicle-{i}" / "summary.json").exists(), i
+        summary = json.loads((tmp_path / f"vehicle-{i}" / "summary.json").read_text(encoding="utf-8"))
+        assert summary["pace_health"] is None  # lockstep as fast as it goes: no real-time schedule
         assert (tmp_path / f"vehicle-{i}" / "truth.csv").exists(), i
+
+
+def test_a_lockstep_vehicle_at_real_time_reports_its_ticks_against_the_wall_clock(tmp_path: Path) -> None:
+    """At --speed-factor 1 the lockstep autopilot gets --pace-factor 1: summary.json's pace_health
+    covers every tick of its loop, against the real-time schedule (what bench_fleet judges)."""
+    run = spawn(
+        ["-m", "sitl.cli", "run", "--speed-factor", "1", "--duration", "3", "--script", "0:0,0,2",
+         "--log-dir", str(tmp_path), "--autopilot-arg=--no-mavlink"],
+        "sitl run --speed-factor 1",
+    )  # fmt: skip
+    try:
+        assert run.exit_code(60.0) == 0, run.text()[-3000:]
+    finally:
+        run.kill()
+    summary = json.loads((tmp_path / "summary.json").read_text(encoding="utf-8"))
+    pace, loop = summary["pace_health"], summary["loop_health"]
+    assert pace["ticks"] == loop["ticks"] >= 740, (pace, loop)  # 3 s at 250 Hz
+    assert (loop["late_max_us"], pace["period_us"]) == (0.0, 4000)  # never late on its own clock
+    assert 0.0 <= pace["late_p50_us"] <= pace["late_p99_us"] <= pace["late_max_us"], pace
 
 
 def test_grid_and_file_homes(tmp_path: Path) -> None:

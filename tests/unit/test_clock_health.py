@@ -7,7 +7,7 @@ import asyncio
 import pytest
 
 from autopilot.clock import ClockResetError, LockstepClock, SpinMargin, WallClock
-from autopilot.health import LoopHealth
+from autopilot.health import LoopHealth, PaceLateness
 
 
 async def test_lockstep_sleepers_wake_in_order_when_time_reaches_them() -> None:
@@ -185,3 +185,37 @@ async def test_wall_clock_serves_other_tasks_while_it_spins() -> None:
     finally:
         task.cancel()
         clock.close()
+
+
+def test_pace_lateness_measures_ticks_against_the_earliest_one() -> None:
+    """Lockstep against F × real time: the schedule is anchored at the earliest tick; a tick that runs
+    later than that schedule is late by the difference, and one that falls behind for good stays late."""
+    pace = PaceLateness(1.0, 4000)
+    wall0 = 1_000_000_000
+    # ticks every 4 ms of sim time; the first one 300 µs late, the second on the best schedule
+    for sim_us, extra_us in [(0, 300), (4000, 0), (8000, 50), (12000, 2500), (16000, 0)]:
+        pace.record(sim_us, wall0 + sim_us + extra_us)
+    report = pace.health.report()
+    # against the anchor of the 2nd tick: 0 (the first was judged before it), 0, 50, 2500, 0
+    assert (report.ticks, report.late_max_us, report.late_p50_us, report.overruns) == (5, 2500.0, 0.0, 0)
+    for k in range(5, 10):  # 6 ms behind from now on: every tick late by that much, five over a period
+        pace.record(k * 4000, wall0 + k * 4000 + 6000)
+    assert pace.health.report().overruns == 5
+    assert pace.health.percentile_us(1.0) == 6000.0
+
+
+def test_pace_lateness_at_five_times_real_time_and_after_a_restart() -> None:
+    pace = PaceLateness(5.0, 4000)
+    for k in range(10):  # 4 ms of sim time every 0.8 ms of wall time: on time
+        pace.record(k * 4000, 5_000_000 + k * 800)
+    assert pace.health.report().late_max_us == 0.0
+    pace.restart()  # a new timeline starting at sim 0 again, later on the wall clock: not late
+    pace.record(0, 9_000_000)
+    pace.record(4000, 9_000_800 + 200)
+    assert (pace.health.ticks, pace.health.max_us) == (12, 200.0)
+
+
+@pytest.mark.parametrize("factor", [0.0, -1.0, float("nan"), float("inf")])
+def test_pace_lateness_refuses_a_factor_that_is_not_positive(factor: float) -> None:
+    with pytest.raises(ValueError, match="positive"):
+        PaceLateness(factor, 4000)
