@@ -84,6 +84,8 @@ class FlightController:
         # lockstep paced by the plant: the ticks' lateness against that multiple of real time
         paced = config.lockstep and config.pace_factor > 0.0
         self.pace = PaceLateness(config.pace_factor, self.core.period_us) if paced else None
+        # the same two from a moment chosen from outside on (SIGUSR1: a benchmark's measured window)
+        self.window: tuple[LoopHealth, LoopHealth | None] | None = None
         self.flight_log = FlightLog() if config.log_dir is not None else None
         if self.flight_log is not None:
             self.core.row_sink = self.flight_log.record
@@ -191,8 +193,14 @@ class FlightController:
                 continue
             now_us = clock.now_us()
             self.health.record(next_us, now_us)
+            window = self.window
+            if window is not None:
+                window[0].record(next_us, now_us)
             if self.pace is not None:
-                self.pace.record(now_us, time.monotonic_ns() // 1000)
+                wall_now_us = time.monotonic_ns() // 1000
+                due_us = self.pace.record(now_us, wall_now_us)
+                if window is not None and window[1] is not None:
+                    window[1].record(due_us, wall_now_us)
             sim.send_actuators(core.control(now_us))
             # after the output, off the critical path: the estimator's filter work, the position loop
             events = core.after_output(now_us)
@@ -239,6 +247,13 @@ class FlightController:
                 where,
                 self.health.percentile_us(0.99),
             )
+
+    def start_window(self) -> None:
+        """Measure the loop's lateness afresh from now on as well (SIGUSR1; a later call restarts it):
+        summary.json's ``*_window`` figures, e.g. a fleet's steady state without its start-up."""
+        period = self.core.period_us
+        self.window = (LoopHealth(period), LoopHealth(period) if self.pace is not None else None)
+        log.info("lateness window started [t=%.3f s]", self.core.sim_time_s)
 
     def stop(self) -> None:
         """End the tasks (SIGINT/SIGTERM)."""
@@ -289,6 +304,11 @@ class FlightController:
             "loop_health": asdict(self.health.report()),
             # lockstep at --pace-factor F: the same ticks against F x real time (None otherwise)
             "pace_health": asdict(self.pace.health.report()) if self.pace is not None else None,
+            # both since start_window() (SIGUSR1), None without one
+            "loop_health_window": asdict(self.window[0].report()) if self.window else None,
+            "pace_health_window": (
+                asdict(self.window[1].report()) if self.window and self.window[1] is not None else None
+            ),
             "sim_link": asdict(self.sim.counters),
             "codec": asdict(self.sim.codec.stats),
             # per ground link: datagrams, refused frames by kind, texts dropped by the rate limit,

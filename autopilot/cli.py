@@ -298,6 +298,8 @@ async def _main_async(config: AppConfig) -> None:
     for sig in (signal.SIGINT, signal.SIGTERM):
         with contextlib.suppress(NotImplementedError, RuntimeError):
             loop.add_signal_handler(sig, app.stop)
+    with contextlib.suppress(NotImplementedError, RuntimeError):
+        loop.add_signal_handler(signal.SIGUSR1, app.start_window)  # summary.json's *_window figures
     await app.run()
 
 

@@ -128,13 +128,16 @@ class PaceLateness:
         self.health = LoopHealth(period_us)
         self._best_us: float | None = None
 
-    def record(self, sim_us: int, wall_us: int) -> None:
-        """One tick at simulated ``sim_us`` that started at wall ``wall_us`` (both [µs])."""
+    def record(self, sim_us: int, wall_us: int) -> int:
+        """One tick at simulated ``sim_us`` that started at wall ``wall_us`` (both [µs]); returns
+        the wall time [µs] it was due at."""
         due_offset = sim_us / self.factor
         offset = wall_us - due_offset
         if self._best_us is None or offset < self._best_us:
             self._best_us = offset
-        self.health.record(round(self._best_us + due_offset), wall_us)
+        due_us = round(self._best_us + due_offset)
+        self.health.record(due_us, wall_us)
+        return due_us
 
     def restart(self) -> None:
         """A new timeline (the simulator restarted): anchor the schedule afresh."""

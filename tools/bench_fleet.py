@@ -19,9 +19,11 @@ API link to 14540+N, which for N >= 40 is instance N-40's own API port).
 takes seconds: interpreter, imports, numba's cached kernels), so a fixed ``--duration`` would have the
 first vehicles land before the last take off. Instead no duration is given: once every vehicle's
 ``[N] autopilot:`` line is out, the fleet flies ``--seconds`` more wall seconds all together, then
-``sitl run`` gets SIGTERM and stops every pair (the autopilots write their logs). The figures of each
-autopilot cover its whole run (summary.json has no per-window lateness): its start-up phase with fewer
-vehicles, while the later ones start, included; ``startup`` says how long that was. On the wall clock
+``sitl run`` gets SIGTERM and stops every pair (the autopilots write their logs). The lateness figures
+cover that window only: when the last vehicle is up every autopilot gets SIGUSR1, which starts its
+``*_window`` histograms (summary.json), so the start-up of the later pairs (a core each for seconds:
+interpreter, imports) does not count against the fleet flying together; ``startup`` says how long that
+phase was. The CPU figures cover each process's whole run. On the wall clock
 (``--rt-clocks wall``) the autopilots run ``--clock=wall`` at 250 Hz: their tick lateness (p50/p99/max,
 overruns) is that of a real flight controller. ``sitl run`` alone leaves the autopilot on its default
 lockstep clock even at speed factor 1 (it ticks on each HIL_SENSOR, the plant waits for the answer and
@@ -106,6 +108,7 @@ class Vehicle:
     exit_reason: str
     final_alt_m: float
     paced: bool = False  # lateness from pace_health: lockstep ticks against real time
+    windowed: bool = False  # lateness over the measured window only (else over the whole run)
 
     @property
     def keep_up(self) -> float:
@@ -203,6 +206,11 @@ def _vehicle(folder: Path, up_s: float, who: Child) -> Vehicle:
     # --pace-factor); on its own clock it is never late
     paced = isinstance(summary.get("pace_health"), dict)
     health = summary["pace_health"] if paced else summary["loop_health"]
+    # real time: the measured window (SIGUSR1 once every vehicle was up), without the start-up phase
+    window = summary.get("pace_health_window" if paced else "loop_health_window")
+    windowed = isinstance(window, dict)
+    if windowed:
+        health = window
     return Vehicle(
         up_s=up_s,
         sim_s=float(summary["sim_time_s"]),
@@ -219,7 +227,22 @@ def _vehicle(folder: Path, up_s: float, who: Child) -> Vehicle:
         exit_reason=str(summary.get("exit_reason", "?")),
         final_alt_m=last_truth_alt(folder / "flight.csv"),
         paced=paced,
+        windowed=windowed,
     )
+
+
+def _start_windows(fleet: Child) -> None:
+    """SIGUSR1 to every autopilot of the fleet: their lateness figures start afresh (``*_window``)."""
+    autopilots = []
+    for pid in benchlib.descendants(benchlib.proc_table(), fleet.pid):
+        try:
+            cmdline = Path(f"/proc/{pid}/cmdline").read_bytes()
+        except OSError:
+            continue
+        if b"autopilot.cli" in cmdline:
+            autopilots.append(pid)
+    for pid in autopilots:
+        os.kill(pid, signal.SIGUSR1)
 
 
 def run_fleet(
@@ -268,6 +291,7 @@ def run_fleet(
                 f"vehicle {len(ups)} not up within {PAIR_START_TIMEOUT_S:g} s\n{fleet.tail()}"
             ) from None
         if realtime:
+            _start_windows(fleet)
             if fleet.wait(seconds):
                 raise BenchError(f"{fleet.name} ended during the measured window\n{fleet.tail()}")
             t_stop = time.monotonic()
@@ -282,6 +306,9 @@ def run_fleet(
         vehicles = [
             _vehicle(folder, up, fleet) for folder, up in zip(fleet_dirs(log_dir, k), ups, strict=True)
         ]
+    unwindowed = [i for i, v in enumerate(vehicles) if realtime and not v.windowed]
+    if unwindowed:
+        raise BenchError(f"{fleet.name}: no lateness window from vehicles {unwindowed} (SIGUSR1 missed)")
     wanted = "stopped" if realtime else "duration reached"
     odd = [f"{i}: {v.exit_reason}" for i, v in enumerate(vehicles) if v.exit_reason != wanted]
     if odd:
@@ -502,8 +529,8 @@ def _legend() -> None:
         "up to the stop (real time)"
     )
     print(
-        "p99/p50/max = the autopilots' 250 Hz tick lateness over each one's whole run (worst or median "
-        "of the K); polling = autopilots whose spin margin ended at a whole period"
+        "p99/p50/max = the autopilots' 250 Hz tick lateness over the window all fly together (worst or "
+        "median of the K); polling = autopilots whose spin margin ended at a whole period"
     )
     print(
         "sim/wall = slowest vehicle's simulated s per wall s (its autopilot's run); CPU = cores over the "

@@ -87,21 +87,32 @@ def test_three_vehicles_fly_seen_by_one_ground_station_and_stop_together(tmp_pat
 
 def test_a_lockstep_vehicle_at_real_time_reports_its_ticks_against_the_wall_clock(tmp_path: Path) -> None:
     """At --speed-factor 1 the lockstep autopilot gets --pace-factor 1: summary.json's pace_health
-    covers every tick of its loop, against the real-time schedule (what bench_fleet judges)."""
+    covers every tick of its loop, against the real-time schedule (what bench_fleet judges); SIGUSR1
+    starts the *_window figures, which cover the ticks from then on."""
     run = spawn(
-        ["-m", "sitl.cli", "run", "--speed-factor", "1", "--duration", "3", "--script", "0:0,0,2",
-         "--log-dir", str(tmp_path), "--autopilot-arg=--no-mavlink"],
+        ["-m", "sitl.cli", "run", "--speed-factor", "1", "--duration", "4", "--script", "0:0,0,2",
+         "--log-dir", str(tmp_path)],
         "sitl run --speed-factor 1",
     )  # fmt: skip
     try:
+        run.wait_line(r"autopilot: INFO status t=1\.", 60.0)  # a second of ticks behind it
+        autopilots = [
+            p for p in _descendants(run.pid) if b"autopilot.cli" in Path(f"/proc/{p}/cmdline").read_bytes()
+        ]
+        assert len(autopilots) == 1, autopilots
+        os.kill(autopilots[0], signal.SIGUSR1)
+        run.wait_line(r"lateness window started", 10.0)
         assert run.exit_code(60.0) == 0, run.text()[-3000:]
     finally:
         run.kill()
     summary = json.loads((tmp_path / "summary.json").read_text(encoding="utf-8"))
     pace, loop = summary["pace_health"], summary["loop_health"]
-    assert pace["ticks"] == loop["ticks"] >= 740, (pace, loop)  # 3 s at 250 Hz
+    assert pace["ticks"] == loop["ticks"] >= 990, (pace, loop)  # 4 s at 250 Hz
     assert (loop["late_max_us"], pace["period_us"]) == (0.0, 4000)  # never late on its own clock
     assert 0.0 <= pace["late_p50_us"] <= pace["late_p99_us"] <= pace["late_max_us"], pace
+    window, pace_window = summary["loop_health_window"], summary["pace_health_window"]
+    assert 0 < window["ticks"] == pace_window["ticks"] < loop["ticks"], (window, pace_window, loop)
+    assert pace_window["late_max_us"] <= pace["late_max_us"], (pace_window, pace)
 
 
 def test_grid_and_file_homes(tmp_path: Path) -> None:
