@@ -253,12 +253,15 @@ class PlantServer:
             transport.sendto(data, target)
 
     def _send_truth(self, state: PlantState) -> None:
-        """HIL_STATE_QUATERNION of ``state``."""
-        target, transport = self._link.peer, self._link.transport
-        if target is not None and transport is not None:
-            transport.sendto(
-                pack_hil_state_quaternion(self.codec, ground_truth(state, self.sensors.local_frame)), target
-            )
+        """HIL_STATE_QUATERNION of ``state``, to the controller and to ``truth_out``."""
+        target, transport, extra = self._link.peer, self._link.transport, self.config.truth_out
+        if transport is None or (target is None and extra is None):
+            return
+        frame = pack_hil_state_quaternion(self.codec, ground_truth(state, self.sensors.local_frame))
+        if target is not None:
+            transport.sendto(frame, target)
+        if extra is not None:
+            transport.sendto(frame, extra)
 
     def _expect_answer(self, time_us: int) -> asyncio.Future[None]:
         """A future the controller's actuator message for the step at ``time_us`` completes (made

@@ -81,6 +81,11 @@ def build_parser() -> argparse.ArgumentParser:
     plant.add_argument("--step-us", type=int, default=4000, help="lockstep step [µs] (default 4000 = 250 Hz)")
     plant.add_argument("--truth-log", type=Path, help="CSV of the ground-truth trajectory, written at exit")
     plant.add_argument("--summary-json", type=Path, help="JSON of the plant's counters, written at exit")
+    plant.add_argument(
+        "--truth-out",
+        metavar="HOST:PORT",
+        help="also send each step's HIL_STATE_QUATERNION (ground truth) there, e.g. to a test harness",
+    )
     runtime.add_process_arguments(
         plant,
         busy_poll_help="lockstep: poll the socket this long for the controller's answer before sleeping",
@@ -154,9 +159,18 @@ def plant_config(args: argparse.Namespace) -> PlantConfig:
         speed_factor=args.speed_factor,
         duration_s=args.duration,
         truth_log=args.truth_log,
+        truth_out=_endpoint(args.truth_out, "--truth-out") if args.truth_out else None,
         summary_json=args.summary_json,
         busy_poll_us=args.busy_poll_us,
     )
+
+
+def _endpoint(text: str, option: str) -> tuple[str, int]:
+    """``HOST:PORT`` of an option (CliError with the option's name otherwise)."""
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise CliError(f"{option} {text!r}: expected HOST:PORT with a port in 1-65535")
+    return host, int(port)
 
 
 def _faults(texts: list[str]) -> tuple[Fault, ...]:

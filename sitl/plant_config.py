@@ -30,6 +30,9 @@ class PlantConfig:
             when its own answer was the one lost) [s].
         duration_s: simulated seconds to run, then exit (None: until stopped).
         truth_log: CSV file for the ground-truth trajectory (None: no log).
+        truth_out: also send each step's HIL_STATE_QUATERNION to this ``(host, port)``, for a test
+            harness that follows the flight as it happens (:mod:`sitl.testing`; None: only to the
+            controller).
         summary_json: JSON file for the run's counters at exit (None: none).
         faults: failures scheduled in simulated time (``--fault``, :mod:`sitl.faults`).
         link_faults: faults of the link scheduled in simulated time (``--fault link_…``,
@@ -52,6 +55,7 @@ class PlantConfig:
     resend_s: float = 0.02
     duration_s: float | None = None
     truth_log: Path | None = None
+    truth_out: tuple[str, int] | None = None
     summary_json: Path | None = None
     busy_poll_us: int = 0
     faults: tuple[Fault, ...] = ()
