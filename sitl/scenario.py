@@ -45,30 +45,17 @@ from pathlib import Path
 from typing import Any
 
 from autopilot.params import ParamError, ParamStore
+from autopilot.trajectories import KINDS as TRAJECTORY_KINDS
+from autopilot.trajectories import ReferenceTrajectory, TrajectoryError
 from sitl.faults import FaultError, parse_fault
 from sitl.link_faults import is_link_fault, parse_link_fault
 from sitl.qgc_plan import PlanError, load_plan
 
-TRAJECTORY_KINDS = ("hover", "step", "circle", "figure8")
 _TOP_KEYS = {"name", "vehicle", "environment", "params", "faults", "fly", "criteria", "sweep"}
 
 
 class ScenarioError(ValueError):
     """A scenario file that cannot be used: ``FILE: KEY: what was expected, what was found``."""
-
-
-@dataclass(frozen=True, slots=True)
-class Trajectory:
-    """A trajectory about home: ``hover`` at ``alt_m``; ``step`` of ``step_m`` (E, N, U) from a hover;
-    ``circle`` of ``radius_m`` at ``freq_hz``; ``figure8`` (a lemniscate of ``radius_m`` at ``freq_hz``);
-    each lasting ``duration_s`` of simulated time."""
-
-    kind: str
-    alt_m: float = 5.0
-    duration_s: float = 20.0
-    radius_m: float = 1.0
-    freq_hz: float = 0.2
-    step_m: tuple[float, float, float] = (1.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -99,7 +86,7 @@ class Scenario:
     faults: tuple[str, ...] = ()  # ``KIND@T`` as ``sitl plant --fault`` takes them
     waypoints: tuple[tuple[float, float, float], ...] = ()
     plan: Path | None = None
-    trajectory: Trajectory | None = None
+    trajectory: ReferenceTrajectory | None = None
     criteria: Criteria = Criteria()
     case: str = ""  # what the sweep set, e.g. "seed=2 PC_X_P=0.8" ("" without a sweep)
 
@@ -286,19 +273,23 @@ def _fly(reader: _Reader, scenario: Scenario) -> Scenario:
     return replace(scenario, trajectory=_trajectory(reader.sub("trajectory")))
 
 
-def _trajectory(reader: _Reader) -> Trajectory:
-    reader.only({"kind", "alt_m", "duration_s", "radius_m", "freq_hz", "step_m"})
+def _trajectory(reader: _Reader) -> ReferenceTrajectory:
+    reader.only({"kind", "alt_m", "duration_s", "radius_m", "freq_hz", "step_m", "hover_s"})
     kind = reader.text("kind")
     if kind not in TRAJECTORY_KINDS:
         raise reader.error("kind", f"one of {', '.join(TRAJECTORY_KINDS)}", kind)
-    return Trajectory(
-        kind=kind,
-        alt_m=_or(reader.number("alt_m", 5.0, low=0.5, high=500.0), 5.0),
-        duration_s=_or(reader.number("duration_s", 20.0, low=0.1, high=3600.0), 20.0),
-        radius_m=_or(reader.number("radius_m", 1.0, low=0.0, high=1000.0), 1.0),
-        freq_hz=_or(reader.number("freq_hz", 0.2, low=0.0, high=5.0), 0.2),
-        step_m=reader.vector("step_m", (1.0, 0.0, 0.0)) or (1.0, 0.0, 0.0),
-    )
+    try:
+        return ReferenceTrajectory(
+            kind=kind,
+            alt_m=_or(reader.number("alt_m", 5.0, low=0.5, high=500.0), 5.0),
+            duration_s=_or(reader.number("duration_s", 20.0, low=0.1, high=3600.0), 20.0),
+            radius_m=_or(reader.number("radius_m", 1.0, low=0.0, high=1000.0), 1.0),
+            freq_hz=_or(reader.number("freq_hz", 0.2, low=0.0, high=5.0), 0.2),
+            step_m=reader.vector("step_m", (1.0, 0.0, 0.0)) or (1.0, 0.0, 0.0),
+            hover_s=_or(reader.number("hover_s", 5.0, low=0.0, high=600.0), 5.0),
+        )
+    except TrajectoryError as exc:  # what only the trajectory itself checks (a step below ground)
+        raise ScenarioError(f"{reader.source}: {reader.prefix}{exc}") from None
 
 
 def _expand(base: Scenario, sweep: _Reader) -> list[Scenario]:

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from sitl.scenario import Criteria, ScenarioError, Trajectory, load
+from autopilot.trajectories import ReferenceTrajectory
+from sitl.scenario import Criteria, ScenarioError, load
 
 FULL = """
 name = "circle in a breeze"
@@ -54,7 +55,9 @@ def test_a_full_scenario(tmp_path: Path) -> None:
     assert (case.wind_enu_m_s, case.gust_m_s, case.noise_scale) == ((3.0, 0.0, 0.0), 1.5, 2.0)
     assert case.params == {"MPC_XY_VEL_MAX": 8.0}
     assert case.faults == ("gps_off@30", "motor2_off@12.5")
-    assert case.trajectory == Trajectory("circle", alt_m=5.0, duration_s=30.0, radius_m=1.0, freq_hz=0.2)
+    assert case.trajectory == ReferenceTrajectory(
+        "circle", alt_m=5.0, duration_s=30.0, radius_m=1.0, freq_hz=0.2
+    )
     assert case.criteria == Criteria(tracking_rmse_m=0.5, max_tilt_deg=35.0, failsafe="gps lost")
     assert (case.waypoints, case.plan, case.case) == ((), None, "")
 
@@ -109,6 +112,8 @@ def test_a_sweep_expands_into_the_grid(tmp_path: Path) -> None:
         ('[fly]\ntrajectory = { kind = "spiral" }\n', "fly.trajectory.kind",
          "one of hover, step, circle, figure8"),
         ('[fly]\ntrajectory = { kind = "hover", alt_m = 0.1 }\n', "fly.trajectory.alt_m", "a number in [0.5"),
+        ('[fly]\ntrajectory = { kind = "step", step_m = [0, 0, -9] }\n', "fly.trajectory.step_m",
+         "ends at least 0.5 m above home"),
         ("[criteria]\nmax_tilt_deg = 200\n[fly]\nwaypoints = [[0,0,1]]\n", "criteria.max_tilt_deg",
          "[0, 180]"),
         ("[fly]\nwaypoints = [[0,0,1]]\n[sweep]\nseeds = [1, -2]\n", "sweep.seeds", "integers >= 0"),
