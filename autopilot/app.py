@@ -41,7 +41,7 @@ from autopilot.mavlink.simlink import SimLink
 from autopilot.mavlink.telemetry import TelemetrySnapshot, snapshot_of
 from autopilot.mavlink.vehicle import VehicleService
 from autopilot.params import ParamStore, save_params
-from autopilot.setpoint_script import SetpointScript
+from autopilot.setpoint_script import SetpointScript, SetpointSource
 
 log = logging.getLogger("autopilot")
 
@@ -67,7 +67,7 @@ class FlightController:
         self.config = config
         p = config.params
         sysid = 1 + config.instance
-        script = SetpointScript(config.script) if config.script else None
+        script: SetpointSource | None = SetpointScript(config.script) if config.script else config.trajectory
         self.core = FlightCore(
             config.vehicle,
             p,

@@ -9,6 +9,7 @@ from autopilot.airframe import Vehicle
 from autopilot.mavlink.link import LinkConfig
 from autopilot.params import ParamStore
 from autopilot.setpoint_script import ScriptItem
+from autopilot.trajectories import ReferenceTrajectory
 
 
 @dataclass(frozen=True, slots=True)
@@ -24,6 +25,7 @@ class AppConfig:
         lockstep: drive the loops from simulated time (True) or from the wall clock (False).
         ground_truth: fly on HIL_STATE_QUATERNION instead of the estimator.
         script: scripted setpoints, or None (stay disarmed).
+        trajectory: a reference trajectory to fly instead (:mod:`autopilot.trajectories`), or None.
         duration_s: simulated seconds to run, then exit (None: until stopped).
         log_dir: where flight.csv and summary.json go at exit (None: nowhere).
         sim_timeout_s: wall time without simulator messages that counts as "simulator lost" [s].
@@ -49,6 +51,7 @@ class AppConfig:
     lockstep: bool = True
     ground_truth: bool = False
     script: tuple[ScriptItem, ...] | None = None
+    trajectory: ReferenceTrajectory | None = None
     duration_s: float | None = None
     log_dir: Path | None = None
     sim_timeout_s: float = 0.15

@@ -22,6 +22,7 @@ from autopilot.mavlink.link import LinkBindError, LinkConfig
 from autopilot.mavlink.signing import SigningKeyError, load_key
 from autopilot.params import ParamError, ParamStore, load_params
 from autopilot.setpoint_script import ScriptError, parse_script
+from autopilot.trajectories import TrajectoryError, parse_trajectory
 
 
 class CliError(ValueError):
@@ -158,6 +159,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--ground-truth", action="store_true", help="fly on HIL_STATE_QUATERNION, not the estimator"
     )
     ap.add_argument("--script", help="setpoint script 'T:E,N,U[,YAW];...' (see autopilot.setpoint_script)")
+    ap.add_argument(
+        "--trajectory",
+        metavar="KIND[:NAME=VALUE,...]",
+        help=(
+            "fly a reference trajectory instead of a script: hover, step, circle or figure8, e.g. "
+            "circle:radius_m=1,freq_hz=0.2,alt_m=5,duration_s=30 (see autopilot.trajectories)"
+        ),
+    )
     ap.add_argument("--duration", type=float, help="simulated seconds to run, then exit")
     ap.add_argument("--log-dir", type=Path, help="write flight.csv, summary.json and the .tlog files here")
     ap.add_argument("--gcs-port", type=int, help="ground-station link UDP port (default 18570+N; 0 = any)")
@@ -234,6 +243,12 @@ def config_from_args(args: argparse.Namespace, environ: Mapping[str, str] | None
         script = parse_script(args.script) if args.script else None
     except ScriptError as exc:
         raise CliError(f"--script: {exc}") from exc
+    if args.script and args.trajectory:
+        raise CliError("--script and --trajectory: give one of them")
+    try:
+        trajectory = parse_trajectory(args.trajectory) if args.trajectory else None
+    except TrajectoryError as exc:
+        raise CliError(f"--trajectory: {exc}") from None
     try:
         runtime.check_busy_poll_us(args.busy_poll_us)
         if args.nice is not None:
@@ -257,6 +272,7 @@ def config_from_args(args: argparse.Namespace, environ: Mapping[str, str] | None
         lockstep=args.clock == "lockstep",
         ground_truth=args.ground_truth,
         script=script,
+        trajectory=trajectory,
         duration_s=args.duration,
         log_dir=args.log_dir,
         links=links_from_args(args),

@@ -102,3 +102,26 @@ class ReferenceTrajectory:
             vel = (r * w * c, r * w * c2, 0.0)
             acc = (-r * w * w * s, -2.0 * r * w * w * s2, 0.0)
         return (pos, vel, acc) if moving else (pos, zero, zero)
+
+
+def parse_trajectory(text: str) -> ReferenceTrajectory:
+    """``KIND[:NAME=VALUE,...]`` (``autopilot --trajectory``), e.g. ``circle:radius_m=1,freq_hz=0.2``;
+    ``step_m`` takes ``E/N/U``. Raises :class:`TrajectoryError` naming the part that is wrong."""
+    kind, _, rest = text.partition(":")
+    fields: dict[str, object] = {}
+    for part in filter(None, (p.strip() for p in rest.split(","))):
+        name, sep, value = part.partition("=")
+        if not sep or name not in _FIELDS:
+            raise TrajectoryError(f"{part!r}: expected NAME=VALUE with NAME one of {', '.join(_FIELDS)}")
+        try:
+            fields[name] = tuple(float(v) for v in value.split("/")) if name == "step_m" else float(value)
+        except ValueError:
+            raise TrajectoryError(
+                f"{name}: expected a number{' E/N/U' if name == 'step_m' else ''}, got {value!r}"
+            ) from None
+        if name == "step_m" and len(fields[name]) != 3:  # type: ignore[arg-type]
+            raise TrajectoryError(f"step_m: expected E/N/U, got {value!r}")
+    return ReferenceTrajectory(kind.strip(), **fields)  # type: ignore[arg-type]
+
+
+_FIELDS = ("alt_m", "duration_s", "radius_m", "freq_hz", "step_m", "hover_s", "yaw_rad")

@@ -69,6 +69,8 @@ class VehicleSpec:
         faults: the plant's failures, ``KIND@T`` as ``sitl plant --fault`` takes them.
         noise: sensor noise on (False: ideal sensors).
         script: the autopilot's setpoint script (None: it waits for commands).
+        trajectory: a reference trajectory for the autopilot to fly instead, ``autopilot --trajectory``'s
+            ``KIND[:NAME=VALUE,...]`` (:mod:`autopilot.trajectories`).
     """
 
     frame: str = "x"
@@ -80,6 +82,7 @@ class VehicleSpec:
     faults: tuple[str, ...] = ()
     noise: bool = True
     script: str | None = None
+    trajectory: str | None = None
 
 
 class SitlVehicle:
@@ -320,6 +323,8 @@ def start_vehicle(spec: VehicleSpec, log_dir: Path) -> SitlVehicle:
             ap_cmd += ["--pace-factor", f"{spec.speed_factor:g}"]
         if spec.script:
             ap_cmd += ["--script", spec.script]
+        if spec.trajectory:
+            ap_cmd.append(f"--trajectory={spec.trajectory}")
         autopilot = Child("autopilot", ap_cmd, env=env)
         _, gcs = _wait(autopilot, r"gcs link on 127\.0\.0\.1:\d+", "err")
         _, api = _wait(autopilot, r"api link on 127\.0\.0\.1:\d+", "err")

@@ -118,3 +118,20 @@ def test_parallel_vehicles_under_xdist_and_the_logs_of_a_failed_test(tmp_path: P
     assert (kept / "summary.json").exists() and (kept / "plant.json").exists(), sorted(kept.iterdir())
     left = sorted(str(p) for p in base.rglob("sitl-*"))
     assert left == [str(kept)], left  # the passing tests' folders were removed
+
+
+def test_a_reference_circle_flown_through_the_processes(sitl_vehicle: Callable[..., SitlVehicle]) -> None:
+    """``trajectory=`` reaches ``autopilot --trajectory``: a 1 m circle at 0.2 Hz, 3 m up, after a 4 s
+    hover; the truth stays on it (radial and height error, RMS over the two revolutions)."""
+    v = sitl_vehicle(trajectory="circle:radius_m=1,freq_hz=0.2,alt_m=3,duration_s=10,hover_s=4", seed=2)
+    v.wait_until(lambda: v.sim_time_s > 14.5, timeout_sim_s=30.0, what="the end of the circle")
+    on_circle = [s for s in v.truth_history if 5.0 <= s.timestamp_us / 1e6 <= 14.0]  # after 1 s of it
+    radial = [math.hypot(s.pos_enu_m[0] + 1.0, s.pos_enu_m[1]) - 1.0 for s in on_circle]
+    height = [s.pos_enu_m[2] - 3.0 for s in on_circle]
+    rms = math.sqrt(sum(r * r for r in radial) / len(radial))
+    rms_z = math.sqrt(sum(h * h for h in height) / len(height))
+    quadrants = {(s.pos_enu_m[0] + 1.0 > 0, s.pos_enu_m[1] > 0) for s in on_circle}
+    print(f"circle: radial RMS {rms:.3f} m, height RMS {rms_z:.3f} m over {len(on_circle)} samples")
+    assert len(on_circle) >= 2200, len(on_circle)
+    assert rms < 0.15 and rms_z < 0.15, (rms, rms_z)
+    assert len(quadrants) == 4, quadrants  # it went round, not just hovered near the start

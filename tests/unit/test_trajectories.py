@@ -4,10 +4,12 @@ the derivatives of the position (checked by finite differences), the shapes they
 from __future__ import annotations
 
 import math
+import re
 
 import pytest
 
-from autopilot.trajectories import ReferenceTrajectory, TrajectoryError
+from autopilot.cli import CliError, build_parser, config_from_args
+from autopilot.trajectories import ReferenceTrajectory, TrajectoryError, parse_trajectory
 
 
 def _diff(traj: ReferenceTrajectory, t: float, which: int, h: float = 1e-5) -> tuple[float, ...]:
@@ -70,3 +72,35 @@ def test_bad_trajectories_are_refused_by_field(kwargs: dict[str, object], field:
     with pytest.raises(TrajectoryError) as err:
         ReferenceTrajectory(**kwargs)  # type: ignore[arg-type]
     assert str(err.value).startswith(f"{field}:"), str(err.value)
+
+
+def test_parse_trajectory_and_the_autopilot_option() -> None:
+    traj = parse_trajectory("circle:radius_m=1.5, freq_hz=0.25,alt_m=4,duration_s=30")
+    assert traj == ReferenceTrajectory("circle", alt_m=4.0, duration_s=30.0, radius_m=1.5, freq_hz=0.25)
+    assert parse_trajectory("step:step_m=1/0/-0.5").step_m == (1.0, 0.0, -0.5)
+    assert parse_trajectory("hover") == ReferenceTrajectory("hover")
+    config = config_from_args(build_parser().parse_args(["--trajectory", "figure8:radius_m=2"]), environ={})
+    assert config.trajectory == ReferenceTrajectory("figure8", radius_m=2.0) and config.script is None
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("circle:speed=3", "'speed=3': expected NAME=VALUE with NAME one of"),
+        ("circle:radius_m", "'radius_m': expected NAME=VALUE"),
+        ("circle:radius_m=big", "radius_m: expected a number, got 'big'"),
+        ("step:step_m=1/2", "step_m: expected E/N/U"),
+        ("spiral", "kind: expected one of hover, step, circle, figure8"),
+    ],
+)
+def test_parse_trajectory_refusals(text: str, message: str) -> None:
+    with pytest.raises(TrajectoryError, match=re.escape(message)):
+        parse_trajectory(text)
+    with pytest.raises(CliError, match=r"^--trajectory: " + re.escape(message)):
+        config_from_args(build_parser().parse_args(["--trajectory", text]), environ={})
+
+
+def test_script_and_trajectory_together_are_refused() -> None:
+    args = build_parser().parse_args(["--trajectory", "hover", "--script", "0:0,0,2"])
+    with pytest.raises(CliError, match="give one of them"):
+        config_from_args(args, environ={})
