@@ -6,9 +6,11 @@ import argparse
 import asyncio
 import contextlib
 import logging
+import math
 import os
 import signal
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +20,8 @@ from autopilot.home import HomeError, Lla, join_home_values, resolve_home
 from autopilot.mavlink.link import LinkBindError
 from sitl import placement
 from sitl.bridge import run_plant
+from sitl.campaign_cli import add_arguments as add_campaign_arguments
+from sitl.campaign_cli import run_campaign
 from sitl.demo import add_arguments as add_demo_arguments
 from sitl.demo import run_demo
 from sitl.faults import Fault, FaultError, parse_fault
@@ -82,6 +86,17 @@ def build_parser() -> argparse.ArgumentParser:
     plant.add_argument("--truth-log", type=Path, help="CSV of the ground-truth trajectory, written at exit")
     plant.add_argument("--summary-json", type=Path, help="JSON of the plant's counters, written at exit")
     plant.add_argument(
+        "--wind",
+        metavar="E,N,U",
+        help="steady wind [m/s, ENU]: the vehicle's drag acts on the air-relative velocity",
+    )
+    plant.add_argument(
+        "--noise-scale",
+        type=float,
+        default=1.0,
+        help="multiply every sensor noise and bias sigma (default 1)",
+    )
+    plant.add_argument(
         "--truth-out",
         metavar="HOST:PORT",
         help="also send each step's HIL_STATE_QUATERNION (ground truth) there, e.g. to a test harness",
@@ -122,6 +137,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo = sub.add_parser("demo", help="the main job: fly a MAVSDK survey in SITL and print a summary")
     add_demo_arguments(demo)
+    campaign = sub.add_parser("campaign", help="fly every case of scenario files and judge them")
+    add_campaign_arguments(campaign)
     return ap
 
 
@@ -146,7 +163,14 @@ def plant_config(args: argparse.Namespace) -> PlantConfig:
     port = args.port if args.port is not None else 4560 + args.instance
     if not 0 <= port < 65536:
         raise CliError("--port out of range")
-    noise = SensorNoise.ideal() if args.no_noise else SensorNoise()
+    try:
+        noise = SensorNoise.ideal() if args.no_noise else SensorNoise().scaled(args.noise_scale)
+    except ValueError as exc:
+        raise CliError(f"--noise-scale: {exc}") from None
+    if args.wind:
+        vehicle = replace(
+            vehicle, wind_enu_m_s=_vec3(args.wind, "--wind"), options=replace(vehicle.options, wind=True)
+        )
     return PlantConfig(
         faults=_faults(args.fault),
         link_faults=_link_faults(args.fault),
@@ -163,6 +187,17 @@ def plant_config(args: argparse.Namespace) -> PlantConfig:
         summary_json=args.summary_json,
         busy_poll_us=args.busy_poll_us,
     )
+
+
+def _vec3(text: str, option: str) -> tuple[float, float, float]:
+    """``A,B,C`` of finite numbers (CliError naming the option otherwise)."""
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise CliError(f"{option} {text!r}: expected three finite numbers A,B,C")
+    return (values[0], values[1], values[2])
 
 
 def _endpoint(text: str, option: str) -> tuple[str, int]:
@@ -286,6 +321,8 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         if args.command == "demo":
             return asyncio.run(run_demo(args))
+        if args.command == "campaign":
+            return run_campaign(args)
         return asyncio.run(_run_both(args))
     except CliError as exc:
         print(f"sitl: error: {exc}", file=sys.stderr)

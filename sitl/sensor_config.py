@@ -138,6 +138,16 @@ class SensorNoise:
         zeros: dict[str, Any] = dict.fromkeys(cls._NOISE_FIELDS, 0.0)
         return replace(base if base is not None else cls(), **zeros)
 
+    def scaled(self, factor: float) -> SensorNoise:
+        """Every noise and bias term times ``factor`` (>= 0); rates and reported figures kept.
+
+        Raises:
+            ValueError: ``factor`` is negative or not finite.
+        """
+        if not (math.isfinite(factor) and factor >= 0.0):
+            raise ValueError(f"noise scale must be finite and >= 0, got {factor}")
+        return replace(self, **{name: getattr(self, name) * factor for name in self._NOISE_FIELDS})
+
     @property
     def is_ideal(self) -> bool:
         """True when no noise or bias term is non-zero."""

@@ -68,6 +68,8 @@ class VehicleSpec:
         speed_factor: 0 = lockstep as fast as it goes; F > 0 = paced to F x real time.
         faults: the plant's failures, ``KIND@T`` as ``sitl plant --fault`` takes them.
         noise: sensor noise on (False: ideal sensors).
+        noise_scale: multiplies every sensor-noise sigma (``sitl plant --noise-scale``).
+        wind_enu_m_s: a steady wind [m/s, ENU] (``sitl plant --wind``; None: still air).
         script: the autopilot's setpoint script (None: it waits for commands).
         trajectory: a reference trajectory for the autopilot to fly instead, ``autopilot --trajectory``'s
             ``KIND[:NAME=VALUE,...]`` (:mod:`autopilot.trajectories`).
@@ -81,6 +83,8 @@ class VehicleSpec:
     speed_factor: float = 0.0
     faults: tuple[str, ...] = ()
     noise: bool = True
+    noise_scale: float = 1.0
+    wind_enu_m_s: tuple[float, float, float] | None = None
     script: str | None = None
     trajectory: str | None = None
 
@@ -306,6 +310,8 @@ def start_vehicle(spec: VehicleSpec, log_dir: Path) -> SitlVehicle:
         *("--summary-json", str(log_dir / "plant.json")),
         f"--truth-out=127.0.0.1:{truth_sock.getsockname()[1]}",
         *([] if spec.noise else ["--no-noise"]),
+        *(["--noise-scale", f"{spec.noise_scale!r}"] if spec.noise_scale != 1.0 else []),
+        *([f"--wind={','.join(map(repr, spec.wind_enu_m_s))}"] if spec.wind_enu_m_s is not None else []),
         *(f"--fault={f}" for f in spec.faults),
     ]
     plant = Child("plant", plant_cmd, env=env)

@@ -47,18 +47,27 @@ class Operator:
     async def receive(self) -> None:
         """Run until cancelled: store every message and wake the waiters."""
         async for m in self.client.messages:
-            try:
-                payload = json.loads(m.payload if isinstance(m.payload, bytes) else str(m.payload))
-            except ValueError:
-                payload = {"raw": m.payload}
-            topic = m.topic.value
-            self.arrivals[topic].append(time.clock_gettime(time.CLOCK_MONOTONIC) * 1000.0)
-            self.retained[topic] = bool(m.retain)
-            self.history[topic].append(payload)
-            if topic.endswith("/command_ack") and isinstance(payload, dict) and payload.get("id"):
-                self.acks[str(payload["id"])] = payload
-            async with self._changed:
-                self._changed.notify_all()
+            await self.store(m)
+
+    async def drain(self) -> None:
+        """Store what the client has taken from the broker (and acknowledged) but not handed out yet."""
+        while len(self.client.messages):
+            await self.store(await anext(self.client.messages))
+
+    async def store(self, m: aiomqtt.Message) -> None:
+        """Keep one message and wake the waiters."""
+        try:
+            payload = json.loads(m.payload if isinstance(m.payload, bytes) else str(m.payload))
+        except ValueError:
+            payload = {"raw": m.payload}
+        topic = m.topic.value
+        self.arrivals[topic].append(time.clock_gettime(time.CLOCK_MONOTONIC) * 1000.0)
+        self.retained[topic] = bool(m.retain)
+        self.history[topic].append(payload)
+        if topic.endswith("/command_ack") and isinstance(payload, dict) and payload.get("id"):
+            self.acks[str(payload["id"])] = payload
+        async with self._changed:
+            self._changed.notify_all()
 
     async def wait_for(self, predicate: Callable[[], Any], timeout_s: float, what: str) -> Any:
         """Wait until ``predicate()`` is truthy; returns its value; fails naming ``what`` on timeout."""
@@ -128,3 +137,5 @@ async def operator(
             task.cancel()
             with contextlib.suppress(asyncio.CancelledError, aiomqtt.MqttError):
                 await task
+            with contextlib.suppress(aiomqtt.MqttError):
+                await op.drain()  # a QoS 1 message already acknowledged must not vanish with the session

@@ -272,7 +272,9 @@ async def test_broker_outage_of_30_s_is_survived_with_exact_drop_counts(
                 )
                 before = {s: op.latest(f"{s}/telemetry/health") for s in SYSIDS}
                 t0_ms = {s: op.latest(f"{s}/telemetry/state")["time_boot_ms"] for s in SYSIDS}  # type: ignore[index]
-                history = {t: list(h) for t, h in op.history.items()}
+            # after the session has closed: a message taken in between the snapshot and the disconnect
+            # would otherwise be missing from both sessions' timelines (a hole no drop caused)
+            history = {t: list(h) for t, h in op.history.items()}
             mosquitto.stop()
             # the stimulus: 30 s without a broker, the bridge buffering (its process must live through it)
             loop = asyncio.get_running_loop()

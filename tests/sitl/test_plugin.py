@@ -14,6 +14,7 @@ import sys
 import textwrap
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
@@ -135,3 +136,26 @@ def test_a_reference_circle_flown_through_the_processes(sitl_vehicle: Callable[.
     assert len(on_circle) >= 2200, len(on_circle)
     assert rms < 0.15 and rms_z < 0.15, (rms, rms_z)
     assert len(quadrants) == 4, quadrants  # it went round, not just hovered near the start
+
+
+def test_wind_reaches_the_plant_and_the_vehicle_leans_into_it(
+    sitl_vehicle: Callable[..., SitlVehicle],
+) -> None:
+    """``wind_enu_m_s`` (sitl plant --wind): hovering at 3 m in a 4 m/s east wind, the vehicle holds
+    its place by leaning west into it (drag on the air-relative velocity); in still air it does not lean."""
+
+    def hover(**spec: Any) -> tuple[float, float]:
+        v = sitl_vehicle(trajectory="hover:alt_m=3,duration_s=1,hover_s=1", seed=5, **spec)
+        v.wait_until(lambda: v.sim_time_s > 12.0, timeout_sim_s=30.0, what="12 s of hover")
+        late = [s for s in v.truth_history if s.timestamp_us >= 8_000_000]
+        drift = max(math.hypot(s.pos_enu_m[0], s.pos_enu_m[1]) for s in late)
+        # body x (nose north by default) vs east: the body z axis leans west against an east wind
+        lean_east = sum(2 * (s.q_enu_flu[1] * s.q_enu_flu[3] + s.q_enu_flu[0] * s.q_enu_flu[2]) for s in late)
+        return drift, lean_east / len(late)
+
+    drift_wind, lean_wind = hover(wind_enu_m_s=(4.0, 0.0, 0.0))
+    drift_still, lean_still = hover()
+    print(f"wind: drift {drift_wind:.2f} m, body z east {lean_wind:+.4f}; still: {drift_still:.2f} m, "
+          f"{lean_still:+.4f}")  # fmt: skip
+    assert drift_wind < 0.5 and drift_still < 0.5, (drift_wind, drift_still)
+    assert lean_wind < -0.01 and abs(lean_still) < 0.005, (lean_wind, lean_still)
