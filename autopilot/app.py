@@ -196,11 +196,15 @@ class FlightController:
             window = self.window
             if window is not None:
                 window[0].record(next_us, now_us)
+            late_us = now_us - next_us
             if self.pace is not None:
                 wall_now_us = time.monotonic_ns() // 1000
                 due_us = self.pace.record(now_us, wall_now_us)
+                late_us = wall_now_us - due_us  # paced lockstep: late against F x real time
                 if window is not None and window[1] is not None:
                     window[1].record(due_us, wall_now_us)
+            if self.flight_log is not None:
+                self.flight_log.late_us = float(late_us)
             sim.send_actuators(core.control(now_us))
             # after the output, off the critical path: the estimator's filter work, the position loop
             events = core.after_output(now_us)

@@ -27,6 +27,7 @@ from collections.abc import Callable
 
 from autopilot.airframe import STANDARD_GRAVITY_M_S2, Vehicle
 from autopilot.battery import SimBattery
+from autopilot.control.allocation import Vec4
 from autopilot.control.cascade import Cascade, InvalidSetpointError
 from autopilot.estimation import Estimator
 from autopilot.geodesy import LocalFrame
@@ -60,8 +61,9 @@ _G = STANDARD_GRAVITY_M_S2
 _DT_CLAMP = (0.2, 5.0)  # position-loop dt is clamped to this multiple range of its nominal period (PX4 style)
 _STOPPED = (0.0, 0.0, 0.0, 0.0)
 
-RowSink = Callable[[int, VehicleState, Vec3], None]
-"""Receives (time [µs], state, position setpoint [m, ENU]) of every flown control period."""
+RowSink = Callable[[int, VehicleState, Vec3, AttitudeSetpoint, Vec4, bool], None]
+"""Receives (time [µs], state, position setpoint [m, ENU], the attitude setpoint flown, rotor outputs
+ω/ω_max in seed numbering, mixer saturated) of every flown control period."""
 
 
 class FlightCore:
@@ -125,7 +127,7 @@ class FlightCore:
         self.thrust_norm = 0.0
         self.att_sp: AttitudeSetpoint | None = None
         self.rotor_command: RotorCommand | None = None  # the mixer's last output
-        self._flown: tuple[int, VehicleState, RotorCommand, tuple[float, float, float, float]] | None = None
+        self._flown: tuple[int, VehicleState, RotorCommand, Vec4, AttitudeSetpoint] | None = None
         self.last_sp: TrajectorySetpoint | None = None
         self._truth_origin: tuple[float, float, float] | None = None
         self._truth_frame: LocalFrame | None = None
@@ -344,7 +346,7 @@ class FlightCore:
             self.output_faults += 1
             log.error("actuator outputs %s not finite in [0, 1]: motors stopped this period", norm)
             return self._stop_motors(idle=False)
-        self._flown = (now_us, state, cmd, norm)  # bookkept after the outputs are sent (_record_flown)
+        self._flown = (now_us, state, cmd, norm, self.att_sp)  # bookkept after the outputs (_record_flown)
         return ActuatorOutputs(self.sensor_time_us, norm, True, self.lockstep)
 
     def _record_flown(self) -> None:
@@ -353,12 +355,13 @@ class FlightCore:
         if flown is None:
             return
         self._flown = None
-        now_us, state, cmd, norm = flown
+        now_us, state, cmd, norm, att_sp = flown
         self.rotor_command = cmd
         self.rotor_norm = norm
         self.thrust_norm = sum(cmd.thrust_n) / (4.0 * self.vehicle.thrust_max_per_rotor_n)
         if self.row_sink is not None and self.last_sp is not None:
-            self.row_sink(now_us, state, self.last_sp.pos_enu_m or (math.nan, math.nan, math.nan))
+            sp_pos = self.last_sp.pos_enu_m or (math.nan, math.nan, math.nan)
+            self.row_sink(now_us, state, sp_pos, att_sp, norm, cmd.saturated)
 
     def _stop_motors(self, *, idle: bool) -> ActuatorOutputs:
         self.cascade.position.reset()

@@ -1,4 +1,4 @@
-"""The autopilot's flight log: ``flight.csv`` (state, paired truth, setpoint) and ``summary.json``.
+"""The autopilot's flight log: ``flight.csv`` (state, paired truth, setpoints, outputs) and ``summary.json``.
 
 Rows are kept in memory while flying (one per flown control period, from the flight core's row sink)
 and written at exit, so the control loop never touches a file. The ground truth arrives in its own
@@ -27,7 +27,7 @@ import numpy as np
 from autopilot.geodesy import LocalFrame
 from autopilot.mavlink.codec import MavlinkCodec
 from autopilot.mavlink.hil import HIL_STATE_QUATERNION, HilDecodeError, hil_state_quaternion_truth
-from autopilot.messages import GroundTruth, VehicleState
+from autopilot.messages import AttitudeSetpoint, GroundTruth, VehicleState
 from autopilot.rotation import Vec3
 
 STATE_COLUMNS = (
@@ -57,10 +57,33 @@ HEADER = (
     "sp_x_enu_m",
     "sp_y_enu_m",
     "sp_z_enu_m",
+    "p_rad_s",
+    "q_rad_s",
+    "r_rad_s",
+    "sp_qw",
+    "sp_qx",
+    "sp_qy",
+    "sp_qz",
+    "sp_p_rad_s",
+    "sp_q_rad_s",
+    "sp_r_rad_s",
+    "thrust_acc_sp_m_s2",
+    "rotor1_norm",
+    "rotor2_norm",
+    "rotor3_norm",
+    "rotor4_norm",
+    "saturated",
+    "late_us",
 )
+"""flight.csv's columns: the state flown on (estimate, or truth in ground-truth mode), the plant's
+truth paired with it, the position setpoint, body rates [rad/s, FLU], the attitude setpoint (body →
+ENU quaternion, rate feed-forward [rad/s, FLU], specific thrust |ẍ_c + g ẑ| [m/s²]), the rotor
+outputs ω/ω_max (seed numbering), the mixer's saturation flag and the loop's lateness [µs]."""
 
-
-_ROW_WIDTH = 14  # time, position ×3, velocity ×3, quaternion ×4, position setpoint ×3
+# time, position ×3, velocity ×3, quaternion ×4, position setpoint ×3, rates ×3, attitude setpoint ×4,
+# rate setpoint ×3, thrust ×1, rotors ×4, saturated, lateness
+_ROW_WIDTH = 31
+_SP_END = 14  # the row's columns up to the position setpoint (before them the truth is written)
 
 
 class FlightLog:
@@ -72,10 +95,26 @@ class FlightLog:
         self._truth_epoch = array("q")
         self._truth_items: list[bytes | GroundTruth] = []
         self.epoch = 0  # the simulator timeline: restarts seen so far
+        self.late_us = 0.0
+        """The lateness of the period being flown [µs] (set by the loop before it runs the period)."""
 
-    def record(self, now_us: int, state: VehicleState, sp_pos_enu_m: Vec3) -> None:
-        """One flown period: time [µs], the state flown on, the position setpoint [m, ENU]."""
-        self._rows.extend((now_us, *state.pos_enu_m, *state.vel_enu_m_s, *state.q_enu_flu, *sp_pos_enu_m))
+    def record(
+        self,
+        now_us: int,
+        state: VehicleState,
+        sp_pos_enu_m: Vec3,
+        att_sp: AttitudeSetpoint,
+        rotor_norm: tuple[float, float, float, float],
+        saturated: bool,
+    ) -> None:
+        """One flown period: time [µs], the state flown on, the position setpoint [m, ENU], the
+        attitude setpoint, the rotor outputs ω/ω_max and the mixer's saturation (the core's row sink)."""
+        a = att_sp.thrust_acc_enu_m_s2
+        self._rows.extend(
+            (now_us, *state.pos_enu_m, *state.vel_enu_m_s, *state.q_enu_flu, *sp_pos_enu_m,
+             *state.rate_flu_rad_s, *att_sp.q_enu_flu_d, *att_sp.rate_flu_rad_s_d,
+             math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]), *rotor_norm, float(saturated), self.late_us)
+        )  # fmt: skip
         self._row_epoch.append(self.epoch)
 
     def truth(self, item: bytes | GroundTruth) -> None:
@@ -138,4 +177,6 @@ class FlightLog:
             writer = csv.writer(f)
             writer.writerow(HEADER)
             for row, tru, tq in zip(logged, truth_enu, truth_cols[:, 3:], strict=True):
-                writer.writerow([int(row[0]), *row[1:11], *tru, *tq, *row[11:14]])
+                rest = row[_SP_END:].tolist()
+                rest[-2] = int(rest[-2])  # saturated: 0 or 1
+                writer.writerow([int(row[0]), *row[1:11], *tru, *tq, *row[11:_SP_END], *rest])

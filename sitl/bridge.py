@@ -32,7 +32,6 @@ import logging
 import signal
 import socket
 import time
-from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -49,9 +48,10 @@ from autopilot.mavlink.hil import (
     pack_hil_state_quaternion,
 )
 from autopilot.mavlink.link import LinkBindError
-from autopilot.messages import ActuatorOutputs
+from sitl.bridge_wait import Link, Resender
 from sitl.dynamics import FloatArray, Plant, PlantState, plant_array
 from sitl.faults import Faults
+from sitl.gusts import GustModel
 from sitl.link_faults import LinkFaults
 from sitl.plant_config import PlantConfig, PlantCounters
 from sitl.sensors import SensorSuite
@@ -74,53 +74,6 @@ class _Protocol(asyncio.DatagramProtocol):
         self._server.on_datagram(data, addr)
 
 
-@dataclass(slots=True)
-class _Link:
-    transport: asyncio.DatagramTransport | None = None
-    peer: tuple[str, int] | None = None
-    last_actuator: ActuatorOutputs | None = None
-    last_actuator_wall_s: float = 0.0
-    answered: asyncio.Future[None] | None = None
-    waiting_for_us: int = -1
-
-
-def _expire(fut: asyncio.Future[None]) -> None:
-    if not fut.done():
-        fut.set_exception(TimeoutError())
-
-
-class _Resender:
-    """The one timer of a lockstep wait: it sends the step's sensor datagram again every
-    ``resend_s`` until the answer comes, and gives up (TimeoutError) after ``timeout_s``."""
-
-    __slots__ = ("_deadline_s", "_handle", "_server")
-
-    def __init__(self, server: PlantServer) -> None:
-        self._server = server
-        self._handle: asyncio.TimerHandle | None = None
-        self._deadline_s = 0.0
-
-    def arm(self, answered: asyncio.Future[None]) -> None:
-        cfg = self._server.config
-        self._deadline_s = time.monotonic() + cfg.actuator_timeout_s
-        self._handle = asyncio.get_running_loop().call_later(cfg.resend_s, self._fire, answered)
-
-    def _fire(self, answered: asyncio.Future[None]) -> None:
-        if answered.done():
-            return
-        server, left_s = self._server, self._deadline_s - time.monotonic()
-        if left_s <= 0.0:
-            _expire(answered)
-            return
-        server.resend_sensors()
-        delay_s = min(server.config.resend_s, left_s)
-        self._handle = asyncio.get_running_loop().call_later(delay_s, self._fire, answered)
-
-    def cancel(self) -> None:
-        if self._handle is not None:
-            self._handle.cancel()
-
-
 class PlantServer:
     """One plant instance serving one controller over UDP."""
 
@@ -131,11 +84,16 @@ class PlantServer:
         self.codec = MavlinkCodec(PLANT_SYSTEM_ID, PLANT_COMPONENT_ID)
         self.counters = PlantCounters()
         self.state: PlantState = self.plant.initial_state()
-        self._link = _Link()
+        self._link = Link()
         self._peer_known = asyncio.Event()
         self.truth_log = TruthLog()
         self.faults = Faults(config.faults, config.seed)
         self.link_faults = LinkFaults(config.link_faults, config.seed)
+        self.gusts = (
+            GustModel(config.vehicle.wind_enu_m_s, config.gust_m_s, seed=config.seed)
+            if config.gust_m_s > 0.0
+            else None
+        )
         self._last_sensor_datagram: bytes | None = None
         self._stopping = False
         self.bound_port: int | None = None
@@ -333,7 +291,7 @@ class PlantServer:
         controller_present = True
         pace_origin_wall_us = wall.now_us()
         pace_origin_sim_us = self.state.time_us
-        resender = _Resender(self)
+        resender = Resender(self)
 
         def running(t_us: int) -> bool:
             return not self._stopping and (end_us is None or t_us < end_us)
@@ -379,6 +337,8 @@ class PlantServer:
                 pace_origin_wall_us, pace_origin_sim_us = wall.now_us(), state.time_us
             self.faults.update(state.time_us)
             self.link_faults.update(state.time_us)
+            if self.gusts is not None:
+                self.plant.set_wind(self.gusts.wind_enu_m_s(state.time_us))
             y, t_us = self.plant.advance_array(state, self._rotor_command(), step_s)
             self.counters.steps += 1
             # pacing: real time while no lockstep controller is present, F × real time when asked

@@ -17,25 +17,22 @@ a timeout) is the case's ``error``, never an exception out of :func:`run_case`.
 
 from __future__ import annotations
 
-import math
 import time
 import traceback
 from pathlib import Path
 from typing import Any
 
-from autopilot.geodesy import LocalFrame
 from autopilot.trajectories import ReferenceTrajectory
+from sitl import campaign_inprocess
 from sitl.campaign_report import CaseResult
 from sitl.metrics import judge, measure
-from sitl.qgc_plan import PlanItem, load_plan
+from sitl.qgc_plan import PlanItem, load_plan, waypoint_mission
 from sitl.scenario import Scenario
 from sitl.testing import SitlVehicle, VehicleSpec, start_vehicle
 
 DEFAULT_TIME_LIMIT_S = 300.0
 """Simulated seconds a mission case may take when the scenario sets no time limit."""
 
-_NAV_WAYPOINT, _NAV_RTL, _NAV_TAKEOFF = 16, 20, 22
-_FRAME_GLOBAL_RELATIVE_ALT_INT = 6
 _ARMED = 128  # MAV_MODE_FLAG_SAFETY_ARMED
 
 
@@ -49,20 +46,6 @@ def trajectory_argument(traj: ReferenceTrajectory) -> str:
     return f"{traj.kind}:{text},step_m={'/'.join(repr(v) for v in traj.step_m)}"
 
 
-def waypoint_mission(scenario: Scenario, home: tuple[float, float, float]) -> list[PlanItem]:
-    """Takeoff to the first waypoint's height, the waypoints, return to launch."""
-    frame = LocalFrame(*home)
-    items = [PlanItem(_NAV_TAKEOFF, _FRAME_GLOBAL_RELATIVE_ALT_INT, 0.0, 0.0, 0.0, math.nan,
-                      home[0], home[1], scenario.waypoints[0][2])]  # fmt: skip
-    for e, n, u in scenario.waypoints:
-        lat, lon, _ = frame.enu_to_geodetic(e, n, 0.0)
-        items.append(
-            PlanItem(_NAV_WAYPOINT, _FRAME_GLOBAL_RELATIVE_ALT_INT, 0.0, 0.5, 0.0, math.nan, lat, lon, u)
-        )
-    items.append(PlanItem(_NAV_RTL, 2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
-    return items
-
-
 def _spec(scenario: Scenario) -> VehicleSpec:
     wind = scenario.wind_enu_m_s if any(scenario.wind_enu_m_s) else None
     return VehicleSpec(
@@ -74,34 +57,49 @@ def _spec(scenario: Scenario) -> VehicleSpec:
         faults=scenario.faults,
         noise_scale=scenario.noise_scale,
         wind_enu_m_s=wind,
+        gust_m_s=scenario.gust_m_s,
         trajectory=trajectory_argument(scenario.trajectory) if scenario.trajectory is not None else None,
     )
 
 
-def run_case(scenario: Scenario, log_dir: Path) -> CaseResult:
-    """Fly ``scenario`` with its logs in ``log_dir`` and judge it (never raises for a failed flight)."""
+TRANSPORTS = ("udp", "inprocess")
+"""How a case flies: the two real processes over UDP, or plant and flight core in one process."""
+
+
+def run_case(scenario: Scenario, log_dir: Path, transport: str = "udp") -> CaseResult:
+    """Fly ``scenario`` with its logs in ``log_dir`` over ``transport`` and judge it (never raises for
+    a failed flight)."""
     started = time.monotonic()
     vehicle: SitlVehicle | None = None
+    sim_s = 0.0
     try:
-        if scenario.gust_m_s > 0.0:
-            raise ValueError("gusts (environment.gust_m_s) are not modelled by the plant yet")
-        vehicle = start_vehicle(_spec(scenario), log_dir)
         traj = scenario.trajectory
+        limit = scenario.criteria.time_limit_s or DEFAULT_TIME_LIMIT_S
+        if transport == "inprocess":
+            samples, texts, sim_s = campaign_inprocess.fly(scenario, log_dir, limit * 1.05 + 10.0)
+        elif transport == "udp":
+            vehicle = start_vehicle(_spec(scenario), log_dir)
+            if traj is not None:
+                vehicle.wait_until(lambda: vehicle.sim_time_s >= traj.end_s + 2.0, traj.end_s + 30.0,
+                                   what="the end of the trajectory")  # fmt: skip
+            else:
+                _fly_mission(vehicle, scenario, limit)
+            samples = vehicle.truth_history
+            texts = [text for _, _, text in vehicle.autopilot.lines]
+            sim_s = vehicle.sim_time_s
+        else:
+            raise ValueError(f"transport {transport!r}: expected one of {', '.join(TRANSPORTS)}")
         if traj is not None:
-            vehicle.wait_until(lambda: vehicle.sim_time_s >= traj.end_s + 2.0, traj.end_s + 30.0,
-                               what="the end of the trajectory")  # fmt: skip
             window: tuple[float, float] | None = (traj.hover_s + 1.0, traj.end_s)
             reference: Any = lambda t: traj.reference(t)[0]  # noqa: E731
         else:
-            _fly_mission(vehicle, scenario)
             window, reference = None, None
-        samples = vehicle.truth_history
         metrics = measure(samples, reference, window)
-        texts = [text for _, _, text in vehicle.autopilot.lines]
         failures = tuple(judge(metrics, scenario.criteria, texts))
-        sim_s, error = vehicle.sim_time_s, None
+        error = None
     except Exception as exc:  # a case that cannot fly is a result, not a crash
-        metrics, failures, sim_s = None, (), vehicle.sim_time_s if vehicle is not None else 0.0
+        metrics, failures = None, ()
+        sim_s = vehicle.sim_time_s if vehicle is not None else sim_s
         error = f"{type(exc).__name__}: {exc}" if str(exc) else traceback.format_exc(limit=3)
     finally:
         if vehicle is not None:
@@ -110,18 +108,17 @@ def run_case(scenario: Scenario, log_dir: Path) -> CaseResult:
                       time.monotonic() - started, sim_s, log_dir)  # fmt: skip
 
 
-def _fly_mission(vehicle: SitlVehicle, scenario: Scenario) -> None:
+def _fly_mission(vehicle: SitlVehicle, scenario: Scenario, limit: float) -> None:
     items = (
         list(load_plan(scenario.plan).items)
         if scenario.plan is not None
-        else waypoint_mission(scenario, vehicle.home)
+        else waypoint_mission(scenario.waypoints, vehicle.home)
     )
     vehicle.wait_armable()
     conn = vehicle.mavlink()
     upload_mission(conn, items)
     _command(conn, 400, 1.0)  # MAV_CMD_COMPONENT_ARM_DISARM
     _command(conn, 300, 0.0, 0.0)  # MAV_CMD_MISSION_START
-    limit = scenario.criteria.time_limit_s or DEFAULT_TIME_LIMIT_S
     armed = [True]
 
     def disarmed() -> bool:

@@ -91,6 +91,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="steady wind [m/s, ENU]: the vehicle's drag acts on the air-relative velocity",
     )
     plant.add_argument(
+        "--gust",
+        type=float,
+        default=0.0,
+        metavar="SIGMA",
+        help="gusts about the mean wind: 1-sigma [m/s] horizontal (half vertical), 2 s correlation, seeded",
+    )
+    plant.add_argument(
         "--noise-scale",
         type=float,
         default=1.0,
@@ -167,10 +174,13 @@ def plant_config(args: argparse.Namespace) -> PlantConfig:
         noise = SensorNoise.ideal() if args.no_noise else SensorNoise().scaled(args.noise_scale)
     except ValueError as exc:
         raise CliError(f"--noise-scale: {exc}") from None
-    if args.wind:
-        vehicle = replace(
-            vehicle, wind_enu_m_s=_vec3(args.wind, "--wind"), options=replace(vehicle.options, wind=True)
-        )
+    if args.wind or args.gust:
+        wind = _vec3(args.wind, "--wind") if args.wind else (0.0, 0.0, 0.0)
+        vehicle = replace(vehicle, wind_enu_m_s=wind, options=replace(vehicle.options, wind=True))
+    if not (0.0 <= args.gust <= 30.0):
+        raise CliError(f"--gust must be in 0..30 m/s, got {args.gust}")
+    if args.gust and not vehicle.options.drag:
+        raise CliError("--gust: the vehicle has no drag, through which the wind acts")
     return PlantConfig(
         faults=_faults(args.fault),
         link_faults=_link_faults(args.fault),
@@ -186,6 +196,7 @@ def plant_config(args: argparse.Namespace) -> PlantConfig:
         truth_out=_endpoint(args.truth_out, "--truth-out") if args.truth_out else None,
         summary_json=args.summary_json,
         busy_poll_us=args.busy_poll_us,
+        gust_m_s=args.gust,
     )
 
 

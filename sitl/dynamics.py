@@ -150,6 +150,19 @@ class Plant:
         derivative_kernel(y, np.array(rotor_speed_cmd_rad_s, dtype=np.float64), self._P, self._F, dy)
         return tuple(dy.tolist())
 
+    def set_wind(self, wind_enu_m_s: Vec3) -> None:
+        """The air's velocity [m/s, ENU] from the next advance on (a gust model changes it each step).
+
+        Raises:
+            ValueError: the vehicle has no drag (the wind acts through the drag alone) or a value is
+                not finite.
+        """
+        if not self.vehicle.options.drag:
+            raise ValueError("wind needs the drag option on: it acts on the vehicle through its drag")
+        if not all(math.isfinite(v) for v in wind_enu_m_s):
+            raise ValueError(f"wind must be finite, got {wind_enu_m_s}")
+        self._P[14], self._P[15], self._P[16] = wind_enu_m_s
+
     def advance(
         self, state: PlantState, rotor_speed_cmd_rad_s: Sequence[float], duration_s: float
     ) -> PlantState:

@@ -35,6 +35,7 @@ class PlantConfig:
             controller).
         summary_json: JSON file for the run's counters at exit (None: none).
         faults: failures scheduled in simulated time (``--fault``, :mod:`sitl.faults`).
+        gust_m_s: 1-sigma gusts about the vehicle's mean wind [m/s] (:mod:`sitl.gusts`; 0: none).
         link_faults: faults of the link scheduled in simulated time (``--fault link_…``,
             :mod:`sitl.link_faults`).
         busy_poll_us: in lockstep, poll the socket for the controller's answer for up to this long
@@ -60,6 +61,7 @@ class PlantConfig:
     busy_poll_us: int = 0
     faults: tuple[Fault, ...] = ()
     link_faults: tuple[LinkFault, ...] = ()
+    gust_m_s: float = 0.0
 
 
 @dataclass(slots=True)

@@ -18,9 +18,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from autopilot.geodesy import LocalFrame
+
 # MAV_FRAME values a mission item may use here: global (AMSL), relative to home, relative to terrain
 # (the _INT variants too), and MISSION for commands without a position
 _FRAMES = {0, 2, 3, 5, 6, 10, 11}
+_NAV_WAYPOINT, _NAV_RTL, _NAV_TAKEOFF = 16, 20, 22
+_FRAME_GLOBAL_RELATIVE_ALT_INT = 6
 
 
 class PlanError(ValueError):
@@ -136,3 +140,20 @@ def _home(path: Path, value: object) -> tuple[float, float, float] | None:
     ):
         raise PlanError(f"{path}: mission.plannedHomePosition: expected [lat, lon, alt], got {value!r}")
     return (float(value[0]), float(value[1]), float(value[2]))
+
+
+def waypoint_mission(
+    waypoints: Sequence[tuple[float, float, float]], home: tuple[float, float, float]
+) -> list[PlanItem]:
+    """Takeoff to the first waypoint's height, the waypoints (E, N, U about ``home`` [m]; relative
+    altitude items, 0.5 m acceptance), return to launch: what a scenario's inline waypoints fly."""
+    frame = LocalFrame(*home)
+    items = [PlanItem(_NAV_TAKEOFF, _FRAME_GLOBAL_RELATIVE_ALT_INT, 0.0, 0.0, 0.0, math.nan,
+                      home[0], home[1], waypoints[0][2])]  # fmt: skip
+    for e, n, u in waypoints:
+        lat, lon, _ = frame.enu_to_geodetic(e, n, 0.0)
+        items.append(
+            PlanItem(_NAV_WAYPOINT, _FRAME_GLOBAL_RELATIVE_ALT_INT, 0.0, 0.5, 0.0, math.nan, lat, lon, u)
+        )
+    items.append(PlanItem(_NAV_RTL, 2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    return items

@@ -70,6 +70,7 @@ class VehicleSpec:
         noise: sensor noise on (False: ideal sensors).
         noise_scale: multiplies every sensor-noise sigma (``sitl plant --noise-scale``).
         wind_enu_m_s: a steady wind [m/s, ENU] (``sitl plant --wind``; None: still air).
+        gust_m_s: 1-sigma gusts about it [m/s] (``sitl plant --gust``; 0: none).
         script: the autopilot's setpoint script (None: it waits for commands).
         trajectory: a reference trajectory for the autopilot to fly instead, ``autopilot --trajectory``'s
             ``KIND[:NAME=VALUE,...]`` (:mod:`autopilot.trajectories`).
@@ -85,6 +86,7 @@ class VehicleSpec:
     noise: bool = True
     noise_scale: float = 1.0
     wind_enu_m_s: tuple[float, float, float] | None = None
+    gust_m_s: float = 0.0
     script: str | None = None
     trajectory: str | None = None
 
@@ -313,6 +315,7 @@ def start_vehicle(spec: VehicleSpec, log_dir: Path) -> SitlVehicle:
         *(["--noise-scale", f"{spec.noise_scale!r}"] if spec.noise_scale != 1.0 else []),
         *([f"--wind={','.join(map(repr, spec.wind_enu_m_s))}"] if spec.wind_enu_m_s is not None else []),
         *(f"--fault={f}" for f in spec.faults),
+        *(["--gust", f"{spec.gust_m_s!r}"] if spec.gust_m_s else []),
     ]
     plant = Child("plant", plant_cmd, env=env)
     autopilot: Child | None = None
