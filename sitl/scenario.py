@@ -292,8 +292,13 @@ def _trajectory(reader: _Reader) -> ReferenceTrajectory:
         raise ScenarioError(f"{reader.source}: {reader.prefix}{exc}") from None
 
 
+_SWEEP_HELP = 'seeds, "params.NAME", "environment.wind_enu_m_s", "environment.gust_m_s" or faults'
+
+
 def _expand(base: Scenario, sweep: _Reader) -> list[Scenario]:
-    """The grid of ``[sweep]``: ``seeds = [...]`` and ``"params.NAME" = [...]``, every combination."""
+    """The grid of ``[sweep]``, every combination of its axes: ``seeds = [...]``, ``"params.NAME" =
+    [...]``, ``"environment.wind_enu_m_s" = [[E, N, U], ...]``, ``"environment.gust_m_s" = [...]`` and
+    ``faults = ["KIND@T", ...]`` (each case adds one of them to the file's faults; "" adds none)."""
     axes: list[tuple[str, Sequence[Any]]] = []
     for key, values in sweep.table.items():
         if not isinstance(values, list) or not values:
@@ -304,8 +309,17 @@ def _expand(base: Scenario, sweep: _Reader) -> list[Scenario]:
         elif key.startswith("params."):
             for value in values:
                 _param(sweep, key, key.removeprefix("params."), value)
+        elif key == "environment.wind_enu_m_s":
+            if not all(_is_vec3(v) for v in values):
+                raise sweep.error(key, "an array of [east, north, up] winds in m/s", values)
+        elif key == "environment.gust_m_s":
+            if not all(_number(v) and 0 <= v <= 30 for v in values):
+                raise sweep.error(key, "numbers in [0, 30] m/s", values)
+        elif key == "faults":
+            for value in values:
+                _sweep_fault(sweep, value)
         else:
-            raise sweep.error(key, 'seeds or "params.NAME"', "an unknown key")
+            raise sweep.error(key, _SWEEP_HELP, "an unknown key")
         axes.append((key, values))
     if not axes:
         return [base]
@@ -313,12 +327,37 @@ def _expand(base: Scenario, sweep: _Reader) -> list[Scenario]:
     for combo in itertools.product(*(values for _, values in axes)):
         case, parts = base, []
         for (key, _), value in zip(axes, combo, strict=True):
-            if key == "seeds":
-                case = replace(case, seed=int(value))
-                parts.append(f"seed={value}")
-            else:
-                name = key.removeprefix("params.")
-                case = replace(case, params={**case.params, name: float(value)})
-                parts.append(f"{name}={value:g}")
+            case, part = _apply(case, key, value)
+            parts.append(part)
         cases.append(replace(case, case=" ".join(parts)))
     return cases
+
+
+def _apply(case: Scenario, key: str, value: Any) -> tuple[Scenario, str]:
+    """``case`` with one sweep axis set to ``value``, and how the case's title says it."""
+    if key == "seeds":
+        return replace(case, seed=int(value)), f"seed={value}"
+    if key == "environment.wind_enu_m_s":
+        wind = (float(value[0]), float(value[1]), float(value[2]))
+        return replace(case, wind_enu_m_s=wind), f"wind={'/'.join(f'{v:g}' for v in wind)}"
+    if key == "environment.gust_m_s":
+        return replace(case, gust_m_s=float(value)), f"gust={value:g}"
+    if key == "faults":
+        faults = (*case.faults, value) if value else case.faults
+        return replace(case, faults=faults), f"fault={value or 'none'}"
+    name = key.removeprefix("params.")
+    return replace(case, params={**case.params, name: float(value)}), f"{name}={value:g}"
+
+
+def _number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _sweep_fault(sweep: _Reader, value: object) -> None:
+    if not isinstance(value, str):
+        raise sweep.error("faults", 'fault texts "KIND@SECONDS" ("" for none)', value)
+    if value:
+        try:
+            parse_link_fault(value) if is_link_fault(value) else parse_fault(value)
+        except (FaultError, ValueError) as exc:
+            raise sweep.error("faults", f"faults sitl plant --fault knows ({exc})", value) from None

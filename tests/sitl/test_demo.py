@@ -31,3 +31,5 @@ def test_demo_flies_the_survey_and_lands_home(tmp_path: Path) -> None:
     assert _figure(text, "max tracking error") < 1.0
     assert _figure(text, "landing error") < 1.0
     assert sorted(p.name for p in tmp_path.glob("*.tlog")) == ["api.tlog", "gcs.tlog"]
+    assert f"flight plot           {tmp_path / 'flight.png'}" in text
+    assert (tmp_path / "flight.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

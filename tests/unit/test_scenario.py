@@ -90,6 +90,21 @@ def test_a_sweep_expands_into_the_grid(tmp_path: Path) -> None:
     assert all(c.params["MPC_XY_VEL_MAX"] == 8.0 for c in cases)  # the base values stay
 
 
+def test_wind_gusts_and_faults_sweep_too(tmp_path: Path) -> None:
+    text = FULL + (
+        '[sweep]\n"environment.wind_enu_m_s" = [[0, 0, 0], [3, -1, 0]]\n"environment.gust_m_s" = [0.5]\n'
+        'faults = ["", "motor2_off@20"]\n'
+    )
+    cases = load(_write(tmp_path, text))
+    assert [c.case for c in cases] == [
+        "wind=0/0/0 gust=0.5 fault=none", "wind=0/0/0 gust=0.5 fault=motor2_off@20",
+        "wind=3/-1/0 gust=0.5 fault=none", "wind=3/-1/0 gust=0.5 fault=motor2_off@20",
+    ]  # fmt: skip
+    base = load(_write(tmp_path, FULL))[0]
+    assert cases[3].wind_enu_m_s == (3.0, -1.0, 0.0) and cases[3].gust_m_s == 0.5
+    assert cases[0].faults == base.faults and cases[1].faults == (*base.faults, "motor2_off@20")
+
+
 @pytest.mark.parametrize(
     ("text", "key", "expected"),
     [
@@ -119,7 +134,16 @@ def test_a_sweep_expands_into_the_grid(tmp_path: Path) -> None:
         ("[fly]\nwaypoints = [[0,0,1]]\n[sweep]\nseeds = [1, -2]\n", "sweep.seeds", "integers >= 0"),
         ('[fly]\nwaypoints = [[0,0,1]]\n[sweep]\n"params.MPC_XY_VEL_MAX" = [5, 1e9]\n',
          "sweep.params.MPC_XY_VEL_MAX", "outside"),
-        ("[fly]\nwaypoints = [[0,0,1]]\n[sweep]\ngains = [1]\n", "sweep.gains", 'seeds or "params.NAME"'),
+        ("[fly]\nwaypoints = [[0,0,1]]\n[sweep]\ngains = [1]\n", "sweep.gains",
+         'seeds, "params.NAME", "environment.wind_enu_m_s", "environment.gust_m_s" or faults'),
+        ('[fly]\nwaypoints = [[0,0,1]]\n[sweep]\n"environment.wind_enu_m_s" = [[1, 0]]\n',
+         "sweep.environment.wind_enu_m_s", "[east, north, up] winds"),
+        ('[fly]\nwaypoints = [[0,0,1]]\n[sweep]\n"environment.gust_m_s" = [1, 31]\n',
+         "sweep.environment.gust_m_s", "numbers in [0, 30]"),
+        ('[fly]\nwaypoints = [[0,0,1]]\n[sweep]\nfaults = ["gps_off@3", "gps_melted@4"]\n', "sweep.faults",
+         "faults sitl plant --fault knows"),
+        ("[fly]\nwaypoints = [[0,0,1]]\n[sweep]\nfaults = [3]\n", "sweep.faults",
+         'fault texts "KIND@SECONDS"'),
     ],
 )  # fmt: skip
 def test_every_mistake_names_the_file_and_the_key(tmp_path: Path, text: str, key: str, expected: str) -> None:
