@@ -23,7 +23,6 @@ from pathlib import Path
 from typing import Any
 
 from autopilot.trajectories import ReferenceTrajectory
-from sitl import campaign_inprocess
 from sitl.campaign_report import CaseResult
 from sitl.metrics import judge, measure
 from sitl.qgc_plan import PlanItem, load_plan, waypoint_mission
@@ -76,6 +75,10 @@ def run_case(scenario: Scenario, log_dir: Path, transport: str = "udp") -> CaseR
         traj = scenario.trajectory
         limit = scenario.criteria.time_limit_s or DEFAULT_TIME_LIMIT_S
         if transport == "inprocess":
+            # the flight core and its filters load only where a case flies in process: the plant
+            # process imports this module's siblings too and should start fast
+            from sitl import campaign_inprocess  # noqa: PLC0415
+
             samples, texts, sim_s = campaign_inprocess.fly(scenario, log_dir, limit * 1.05 + 10.0)
         elif transport == "udp":
             vehicle = start_vehicle(_spec(scenario), log_dir)

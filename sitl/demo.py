@@ -26,8 +26,6 @@ from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from autopilot.geodesy import LocalFrame
 from autopilot.home import join_home_values, resolve_home
 from sitl import placement
-from sitl.flight_data import FlightDataError
-from sitl.flight_plot import plot
 from sitl.runner import HOME_HELP, ProcessPair, start_pair
 
 SURVEY_ENU_M: tuple[tuple[float, float], ...] = (
@@ -194,6 +192,9 @@ async def run_demo(args: argparse.Namespace) -> int:
     print(f"  max tracking error    {track.max_tracking_error_m:7.2f} m (from the straight survey legs)")
     print(f"  landing error         {track.landing_error_m:7.2f} m from home")
     print(f"  logs and tlogs        {log_dir}")
+    from sitl.flight_data import FlightDataError  # noqa: PLC0415 - matplotlib once the flight is over
+    from sitl.flight_plot import plot  # noqa: PLC0415
+
     try:
         print(f"  flight plot           {plot(log_dir, log_dir / 'flight.png')}")
     except FlightDataError as exc:  # the flight log was not written: the autopilot did not exit cleanly

@@ -306,8 +306,24 @@ def start_vehicle(spec: VehicleSpec, log_dir: Path) -> SitlVehicle:
         common.append(f"--home={format_home(spec.home)}")  # one word: a southern home starts with '-'
     truth_sock, sink = _udp_socket(), _udp_socket()
     env = dict(os.environ)
+    # Both processes start at once (each takes a second or two to import): the plant on a port
+    # chosen here, free a moment ago. Another process taking it in between fails the plant's bind,
+    # a clear error (the caller may try again), never a wrong pairing: the plant is what binds it.
+    probe = _udp_socket()
+    sim_port = probe.getsockname()[1]
+    probe.close()
     plant_cmd = [
-        *(sys.executable, "-m", "sitl.cli", "plant", *common, "--port", "0", "--seed", str(spec.seed)),
+        *(
+            sys.executable,
+            "-m",
+            "sitl.cli",
+            "plant",
+            *common,
+            "--port",
+            str(sim_port),
+            "--seed",
+            str(spec.seed),
+        ),
         *("--speed-factor", f"{spec.speed_factor:g}", "--truth-log", str(log_dir / "truth.csv")),
         *("--summary-json", str(log_dir / "plant.json")),
         f"--truth-out=127.0.0.1:{truth_sock.getsockname()[1]}",
@@ -320,11 +336,10 @@ def start_vehicle(spec: VehicleSpec, log_dir: Path) -> SitlVehicle:
     plant = Child("plant", plant_cmd, env=env)
     autopilot: Child | None = None
     try:
-        _, line = _wait(plant, r"^plant listening on 127\.0\.0\.1:\d+$", "out")
         sink_addr = f"127.0.0.1:{sink.getsockname()[1]}"  # telemetry no one reads, not QGC's 14550
         ap_cmd = [
             *(sys.executable, "-m", "autopilot.cli", *common),
-            *("--sim", line.removeprefix("plant listening on "), "--log-dir", str(log_dir)),
+            *("--sim", f"127.0.0.1:{sim_port}", "--log-dir", str(log_dir)),
             *("--params", str(params), "--gcs-port", "0", "--api-port", "0"),
             *("--gcs-remote", sink_addr, "--api-remote", sink_addr),
         ]
@@ -335,6 +350,7 @@ def start_vehicle(spec: VehicleSpec, log_dir: Path) -> SitlVehicle:
         if spec.trajectory:
             ap_cmd.append(f"--trajectory={spec.trajectory}")
         autopilot = Child("autopilot", ap_cmd, env=env)
+        _wait(plant, rf"^plant listening on 127\.0\.0\.1:{sim_port}$", "out")
         _, gcs = _wait(autopilot, r"gcs link on 127\.0\.0\.1:\d+", "err")
         _, api = _wait(autopilot, r"api link on 127\.0\.0\.1:\d+", "err")
     except BaseException:
