@@ -7,7 +7,7 @@ and acceleration feed-forward (the seed's ẋ_d and ẍ_d of eq. 21), so the pos
 tracking, not on a staircase of waypoints. The manoeuvres start where the hover is, so the setpoint is
 continuous in position:
 
-* ``step``: the point ``step_m`` (E, N, U) away, at once (the 1 m step response: rise, overshoot,
+* ``step``: the point ``step_enu_m`` (E, N, U) away, at once (the 1 m step response: rise, overshoot,
   settling);
 * ``circle``: radius ``radius_m`` at ``freq_hz`` revolutions per second, counter-clockwise seen from
   above, centred ``radius_m`` west of the hover point (so it passes through it);
@@ -40,7 +40,7 @@ class ReferenceTrajectory:
     duration_s: float = 20.0
     radius_m: float = 1.0
     freq_hz: float = 0.2
-    step_m: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    step_enu_m: tuple[float, float, float] = (1.0, 0.0, 0.0)
     hover_s: float = 5.0
     yaw_rad: float = math.pi / 2
 
@@ -51,7 +51,10 @@ class ReferenceTrajectory:
             "alt_m": self.alt_m, "duration_s": self.duration_s, "radius_m": self.radius_m,
             "freq_hz": self.freq_hz, "hover_s": self.hover_s, "yaw_rad": self.yaw_rad,
         }  # fmt: skip
-        for name, value in {**values, **{f"step_m[{i}]": v for i, v in enumerate(self.step_m)}}.items():
+        for name, value in {
+            **values,
+            **{f"step_enu_m[{i}]": v for i, v in enumerate(self.step_enu_m)},
+        }.items():
             if not math.isfinite(value):
                 raise TrajectoryError(f"{name}: expected a finite number, got {value!r}")
         for name in ("alt_m", "duration_s", "radius_m", "freq_hz", "hover_s"):
@@ -59,8 +62,8 @@ class ReferenceTrajectory:
                 raise TrajectoryError(f"{name}: expected >= 0, got {values[name]!r}")
         if self.alt_m < 0.5:
             raise TrajectoryError(f"alt_m: expected >= 0.5 m above home, got {self.alt_m!r}")
-        if self.alt_m + self.step_m[2] < 0.5 and self.kind == "step":
-            raise TrajectoryError("step_m: expected a step that ends at least 0.5 m above home")
+        if self.alt_m + self.step_enu_m[2] < 0.5 and self.kind == "step":
+            raise TrajectoryError("step_enu_m: expected a step that ends at least 0.5 m above home")
 
     @property
     def end_s(self) -> float:
@@ -87,7 +90,7 @@ class ReferenceTrajectory:
         if self.kind == "hover" or t_s < self.hover_s:
             return (0.0, 0.0, alt), zero, zero
         if self.kind == "step":
-            e, n, u = self.step_m
+            e, n, u = self.step_enu_m
             return (e, n, alt + u), zero, zero
         w = 2.0 * math.pi * self.freq_hz
         r = self.radius_m
@@ -106,7 +109,7 @@ class ReferenceTrajectory:
 
 def parse_trajectory(text: str) -> ReferenceTrajectory:
     """``KIND[:NAME=VALUE,...]`` (``autopilot --trajectory``), e.g. ``circle:radius_m=1,freq_hz=0.2``;
-    ``step_m`` takes ``E/N/U``. Raises :class:`TrajectoryError` naming the part that is wrong."""
+    ``step_enu_m`` takes ``E/N/U``. Raises :class:`TrajectoryError` naming the part that is wrong."""
     kind, _, rest = text.partition(":")
     fields: dict[str, object] = {}
     for part in filter(None, (p.strip() for p in rest.split(","))):
@@ -114,14 +117,14 @@ def parse_trajectory(text: str) -> ReferenceTrajectory:
         if not sep or name not in _FIELDS:
             raise TrajectoryError(f"{part!r}: expected NAME=VALUE with NAME one of {', '.join(_FIELDS)}")
         try:
-            fields[name] = tuple(float(v) for v in value.split("/")) if name == "step_m" else float(value)
+            fields[name] = tuple(float(v) for v in value.split("/")) if name == "step_enu_m" else float(value)
         except ValueError:
             raise TrajectoryError(
-                f"{name}: expected a number{' E/N/U' if name == 'step_m' else ''}, got {value!r}"
+                f"{name}: expected a number{' E/N/U' if name == 'step_enu_m' else ''}, got {value!r}"
             ) from None
-        if name == "step_m" and len(fields[name]) != 3:  # type: ignore[arg-type]
-            raise TrajectoryError(f"step_m: expected E/N/U, got {value!r}")
+        if name == "step_enu_m" and len(fields[name]) != 3:  # type: ignore[arg-type]
+            raise TrajectoryError(f"step_enu_m: expected E/N/U, got {value!r}")
     return ReferenceTrajectory(kind.strip(), **fields)  # type: ignore[arg-type]
 
 
-_FIELDS = ("alt_m", "duration_s", "radius_m", "freq_hz", "step_m", "hover_s", "yaw_rad")
+_FIELDS = ("alt_m", "duration_s", "radius_m", "freq_hz", "step_enu_m", "hover_s", "yaw_rad")

@@ -42,7 +42,7 @@ def trajectory_argument(traj: ReferenceTrajectory) -> str:
         "freq_hz": traj.freq_hz, "hover_s": traj.hover_s, "yaw_rad": traj.yaw_rad,
     }  # fmt: skip
     text = ",".join(f"{k}={v!r}" for k, v in fields.items())
-    return f"{traj.kind}:{text},step_m={'/'.join(repr(v) for v in traj.step_m)}"
+    return f"{traj.kind}:{text},step_enu_m={'/'.join(repr(v) for v in traj.step_enu_m)}"
 
 
 def _spec(scenario: Scenario) -> VehicleSpec:

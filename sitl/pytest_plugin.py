@@ -49,8 +49,8 @@ def pytest_runtest_makereport(item: pytest.Item) -> Generator[None, Any, None]:
 @pytest.fixture
 def sitl_vehicle(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Callable[..., SitlVehicle]]:
     """Factory of SITL vehicles: keyword arguments are :class:`sitl.testing.VehicleSpec`'s fields
-    (frame, vehicle, home, params, seed, speed_factor, faults, noise, noise_scale, wind_enu_m_s, gust_m_s,
-    script, trajectory)."""
+    (frame, vehicle, home, params, seed, speed_factor, faults, noise, noise_scale, wind_enu_m_s,
+    gust_m_s, cpu, script, trajectory, plant_args, autopilot_args)."""
     started: list[SitlVehicle] = []
     request.node.stash[_STARTED] = started
 

@@ -274,7 +274,7 @@ def _fly(reader: _Reader, scenario: Scenario) -> Scenario:
 
 
 def _trajectory(reader: _Reader) -> ReferenceTrajectory:
-    reader.only({"kind", "alt_m", "duration_s", "radius_m", "freq_hz", "step_m", "hover_s"})
+    reader.only({"kind", "alt_m", "duration_s", "radius_m", "freq_hz", "step_enu_m", "hover_s"})
     kind = reader.text("kind")
     if kind not in TRAJECTORY_KINDS:
         raise reader.error("kind", f"one of {', '.join(TRAJECTORY_KINDS)}", kind)
@@ -285,7 +285,7 @@ def _trajectory(reader: _Reader) -> ReferenceTrajectory:
             duration_s=_or(reader.number("duration_s", 20.0, low=0.1, high=3600.0), 20.0),
             radius_m=_or(reader.number("radius_m", 1.0, low=0.0, high=1000.0), 1.0),
             freq_hz=_or(reader.number("freq_hz", 0.2, low=0.0, high=5.0), 0.2),
-            step_m=reader.vector("step_m", (1.0, 0.0, 0.0)) or (1.0, 0.0, 0.0),
+            step_enu_m=reader.vector("step_enu_m", (1.0, 0.0, 0.0)) or (1.0, 0.0, 0.0),
             hover_s=_or(reader.number("hover_s", 5.0, low=0.0, high=600.0), 5.0),
         )
     except TrajectoryError as exc:  # what only the trajectory itself checks (a step below ground)

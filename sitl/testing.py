@@ -71,9 +71,13 @@ class VehicleSpec:
         noise_scale: multiplies every sensor-noise sigma (``sitl plant --noise-scale``).
         wind_enu_m_s: a steady wind [m/s, ENU] (``sitl plant --wind``; None: still air).
         gust_m_s: 1-sigma gusts about it [m/s] (``sitl plant --gust``; 0: none).
+        cpu: pin both processes to this CPU (``--cpu``; None: wherever the OS runs them). A lockstep
+            pair alternates, so one CPU serves both and leaves the others to the test's clients.
         script: the autopilot's setpoint script (None: it waits for commands).
         trajectory: a reference trajectory for the autopilot to fly instead, ``autopilot --trajectory``'s
             ``KIND[:NAME=VALUE,...]`` (:mod:`autopilot.trajectories`).
+        plant_args, autopilot_args: further command-line options of ``sitl plant`` and ``autopilot``
+            for what has no field here (``--secure-link gcs``, ``--signing-key FILE`` …).
     """
 
     frame: str = "x"
@@ -87,8 +91,11 @@ class VehicleSpec:
     noise_scale: float = 1.0
     wind_enu_m_s: tuple[float, float, float] | None = None
     gust_m_s: float = 0.0
+    cpu: int | None = None
     script: str | None = None
     trajectory: str | None = None
+    plant_args: tuple[str, ...] = ()
+    autopilot_args: tuple[str, ...] = ()
 
 
 class SitlVehicle:
@@ -116,6 +123,10 @@ class SitlVehicle:
         self.gcs_address = ("127.0.0.1", gcs_port)
         self.api_address = ("127.0.0.1", api_port)
         self.mavsdk_url = f"udpout://127.0.0.1:{api_port}"
+        self.api_port = api_port
+        """The autopilot's API (offboard) link port on 127.0.0.1, where MAVSDK connects."""
+        self.gcs_port = gcs_port
+        """The autopilot's ground-station link port on 127.0.0.1."""
         self._frame = LocalFrame(*self.home)
         self._truth_sock, self._sink = truth_sock, sink
         self._history: deque[GroundTruth] = deque(maxlen=TRUTH_HISTORY)
@@ -302,6 +313,8 @@ def start_vehicle(spec: VehicleSpec, log_dir: Path) -> SitlVehicle:
     log_dir.mkdir(parents=True, exist_ok=True)
     params = _params_file(spec, log_dir)
     common = ["--frame", spec.frame, *(["--vehicle", str(spec.vehicle)] if spec.vehicle else [])]
+    if spec.cpu is not None:
+        common += ["--cpu", str(spec.cpu)]
     if spec.home is not None:
         common.append(f"--home={format_home(spec.home)}")  # one word: a southern home starts with '-'
     truth_sock, sink = _udp_socket(), _udp_socket()
@@ -332,6 +345,7 @@ def start_vehicle(spec: VehicleSpec, log_dir: Path) -> SitlVehicle:
         *([f"--wind={','.join(map(repr, spec.wind_enu_m_s))}"] if spec.wind_enu_m_s is not None else []),
         *(f"--fault={f}" for f in spec.faults),
         *(["--gust", f"{spec.gust_m_s!r}"] if spec.gust_m_s else []),
+        *spec.plant_args,
     ]
     plant = Child("plant", plant_cmd, env=env)
     autopilot: Child | None = None
@@ -349,6 +363,7 @@ def start_vehicle(spec: VehicleSpec, log_dir: Path) -> SitlVehicle:
             ap_cmd += ["--script", spec.script]
         if spec.trajectory:
             ap_cmd.append(f"--trajectory={spec.trajectory}")
+        ap_cmd += spec.autopilot_args
         autopilot = Child("autopilot", ap_cmd, env=env)
         _wait(plant, rf"^plant listening on 127\.0\.0\.1:{sim_port}$", "out")
         _, gcs = _wait(autopilot, r"gcs link on 127\.0\.0\.1:\d+", "err")

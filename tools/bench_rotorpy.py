@@ -187,7 +187,7 @@ def fly(
 
 def judge_step(log: list[Truth], traj: ReferenceTrajectory) -> str:
     seg = [(t, x[0]) for t, x, *_ in log if t >= traj.hover_s]
-    m = step_metrics([t for t, _ in seg], [e for _, e in seg], 0.0, traj.step_m[0])
+    m = step_metrics([t for t, _ in seg], [e for _, e in seg], 0.0, traj.step_enu_m[0])
     return (f"rise {m.rise_time_s:5.2f} s  overshoot {100 * m.overshoot_frac:5.1f} %  "
             f"settle {m.settling_time_s:5.2f} s")  # fmt: skip
 
@@ -200,7 +200,7 @@ def circle_rmse(log: list[Truth], traj: ReferenceTrajectory) -> float:
 
 def quality(qp: dict, quick: bool) -> dict[str, float]:
     vehicle = hummingbird(qp)
-    step = ReferenceTrajectory(kind="step", alt_m=2.0, step_m=(1.0, 0.0, 0.0), hover_s=6.0,
+    step = ReferenceTrajectory(kind="step", alt_m=2.0, step_enu_m=(1.0, 0.0, 0.0), hover_s=6.0,
                                duration_s=4.0 if quick else 6.0)  # fmt: skip
     circle = ReferenceTrajectory(kind="circle", alt_m=2.0, radius_m=1.0, freq_hz=0.2, hover_s=6.0,
                                  duration_s=5.0 if quick else 10.0)  # fmt: skip

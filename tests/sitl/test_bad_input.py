@@ -25,7 +25,6 @@ import struct
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
-from pathlib import Path
 
 import pytest
 from pymavlink.dialects.v10 import common as mavlink1
@@ -33,6 +32,7 @@ from pymavlink.dialects.v20 import common as m2
 
 from autopilot.mavlink.codec import MAVLinkMessage
 from sitl.supervisor import Child
+from sitl.testing import VehicleSpec, start_vehicle
 from tests.sitl.gcs import (
     ACCEPTED,
     DENIED,
@@ -48,7 +48,7 @@ from tests.sitl.gcs import (
     armable,
     result_name,
 )
-from tests.sitl.procs import start_autopilot, start_plant, stop_pair, wall_client_params
+from tests.sitl.procs import PAIR_CPU
 
 pytestmark = pytest.mark.sitl
 
@@ -140,15 +140,12 @@ class Sitl:
 
 @pytest.fixture(scope="module")
 def sitl(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Sitl]:
-    out_dir: Path = tmp_path_factory.mktemp("bad_input")
-    plant, port = start_plant(out_dir, "--seed", "5")
-    autopilot = start_autopilot(
-        port, out_dir, "--gcs-port", "0", "--api-port", "0", *wall_client_params(out_dir)
-    )
+    # module-wide, so from the harness itself rather than the function-scoped sitl_vehicle fixture
+    vehicle = start_vehicle(VehicleSpec(seed=5, cpu=PAIR_CPU), tmp_path_factory.mktemp("bad_input"))
+    plant, autopilot = vehicle.plant, vehicle.autopilot
     gcs: Gcs | None = None
     try:
-        _, line = autopilot.wait_line(r"gcs link on 127\.0\.0\.1:\d+", 60.0)
-        gcs = Gcs(int(line.split("gcs link on 127.0.0.1:")[1].split(",")[0]))
+        gcs = Gcs(vehicle.gcs_port)
         # the link streams to every peer it has heard from: say hello, then wait for an armable vehicle
         # with a global position
         gcs.exchange(gcs.mav.heartbeat_encode(m2.MAV_TYPE_GCS, m2.MAV_AUTOPILOT_INVALID, 0, 0, 0))
@@ -172,7 +169,7 @@ def sitl(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Sitl]:
     finally:
         if gcs is not None:
             gcs.close()
-        stop_pair(autopilot, plant)
+        vehicle.stop()
 
 
 # --- commands: arguments ----------------------------------------------------------------------------------

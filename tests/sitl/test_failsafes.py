@@ -25,8 +25,9 @@ from pymavlink.dialects.v20 import common as m2
 
 from autopilot.mavlink.codec import MAVLinkMessage
 from sitl.supervisor import Child
+from sitl.testing import LOCKSTEP_CLIENT_PARAMS, SitlVehicle
 from tests.sitl.gcs import ACCEPTED, NAN, TEMPORARILY_REJECTED, Gcs, Reply, armable
-from tests.sitl.procs import read_csv, start_autopilot, start_plant, stop_pair, wall_client_params
+from tests.sitl.procs import PAIR_CPU, read_csv, stop_pair
 
 pytestmark = pytest.mark.sitl
 
@@ -132,24 +133,20 @@ def _request_fast_streams(gcs: Gcs) -> None:
 
 
 @pytest.fixture
-def start(tmp_path: Path) -> Iterator[Callable[..., Vehicle]]:
-    """A factory: a started vehicle with extra parameters; every one is stopped at the end."""
+def start(sitl_vehicle: Callable[..., SitlVehicle]) -> Iterator[Callable[..., Vehicle]]:
+    """A factory: a started vehicle (the plugin's) with extra parameters; the plugin stops them all."""
     started: list[Vehicle] = []
 
     def make(speed_factor: float = 0.0, **params: float) -> Vehicle:
         """``speed_factor`` 0: lockstep as fast as it goes; 1: paced to real time (a wall-clock test)."""
-        params = {"MIS_TAKEOFF_ALT": 10.0, **params}  # what take_off() climbs to (NAV_TAKEOFF, alt NaN)
-        out_dir = tmp_path / f"v{len(started)}"
-        wall = wall_client_params(out_dir, **params)
-        plant, port = start_plant(out_dir, "--seed", "3", "--speed-factor", f"{speed_factor:g}")
-        autopilot = start_autopilot(port, out_dir, *wall)
-        _, line = autopilot.wait_line(r"gcs link on 127\.0\.0\.1:\d+", 60.0)
-        gcs = Gcs(int(line.split("gcs link on 127.0.0.1:")[1].split(",")[0]))
-        v = Vehicle(plant, autopilot, gcs, out_dir, [])
+        # a wall-clock client's parameters at any speed; take_off() climbs to MIS_TAKEOFF_ALT
+        params = {**LOCKSTEP_CLIENT_PARAMS, "MIS_TAKEOFF_ALT": 10.0, **params}
+        vehicle = sitl_vehicle(seed=3, speed_factor=speed_factor, params=params, cpu=PAIR_CPU)
+        v = Vehicle(vehicle.plant, vehicle.autopilot, Gcs(vehicle.gcs_port), vehicle.log_dir, [])
         started.append(v)
         v.hello()
         v.watch(armable, 60.0, "SYS_STATUS with the pre-arm check passed")
-        _request_fast_streams(gcs)
+        _request_fast_streams(v.gcs)
         return v
 
     try:
@@ -157,7 +154,6 @@ def start(tmp_path: Path) -> Iterator[Callable[..., Vehicle]]:
     finally:
         for v in started:
             v.gcs.close()
-            stop_pair(v.autopilot, v.plant)
 
 
 def sim_time_of(v: Vehicle, event: str) -> float:

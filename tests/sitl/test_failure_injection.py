@@ -5,8 +5,7 @@ where real ones would, and the estimator and the failsafes meet the failure hone
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
-from pathlib import Path
+from collections.abc import Callable
 
 import pytest
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
@@ -17,22 +16,18 @@ from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from mavsdk.plugins.action import ActionError, ActionResult
 from mavsdk.plugins.failure import FailureError, FailureResult, FailureType, FailureUnit
 
-from tests.sitl.procs import read_csv, read_json, stop_pair
+from tests.sitl.procs import read_csv, read_json
 from tests.sitl.test_mavsdk import Sitl, connect, first, start_vehicle
 
 pytestmark = pytest.mark.sitl
 
 
 @pytest.fixture
-def sitl(tmp_path: Path) -> Iterator[Sitl]:
+def sitl(sitl_vehicle: Callable[..., Sitl]) -> Sitl:
     # MAVSDK's Failure plugin reads SYS_FAILURE_EN once, when it connects (and then refuses locally with
     # DISABLED), so it is set at start, as PX4 users set it before flying; the refusal when it is 0 is
     # tests/unit/test_command_handlers.py's (DENIED on the wire)
-    vehicle = start_vehicle(tmp_path, "x", seed=4, params={"SYS_FAILURE_EN": 1})
-    try:
-        yield vehicle
-    finally:
-        stop_pair(vehicle.autopilot, vehicle.plant)
+    return start_vehicle(sitl_vehicle, "x", seed=4, params={"SYS_FAILURE_EN": 1})
 
 
 async def test_gps_failure_lands_and_disarms_and_arming_is_refused_after(sitl: Sitl) -> None:
@@ -56,15 +51,15 @@ async def test_gps_failure_lands_and_disarms_and_arming_is_refused_after(sitl: S
         with pytest.raises(ActionError) as denied:
             await action.arm()
         assert _result(denied.value) is ActionResult.COMMAND_DENIED  # TEMPORARILY_REJECTED
-    stop_pair(sitl.autopilot, sitl.plant)
+    sitl.stop()
     # the plant applied the failure (its summary) and the truth shows the landing
-    fault = read_json(sitl.out_dir / "plant.json")["faults"][0]
+    fault = read_json(sitl.log_dir / "plant.json")["faults"][0]
     assert fault[:2] == ["GPS", "OFF"]
     lost = _sim_time(sitl, "Failsafe: position lost: land")
     # EKF2_NOAID_TOUT (5 s) after the last fix before the failure (fixes at 10 Hz), to a position period
     assert 4.9 <= lost - fault[3] <= 5.0 + 0.02, lost - fault[3]
     landed = _sim_time(sitl, "Landed")
-    truth = read_csv(sitl.out_dir / "truth.csv")
+    truth = read_csv(sitl.log_dir / "truth.csv")
     t, z, vz = truth["time_us"], truth["z_enu_m"], truth["vz_enu_m_s"]
     ground = z[0]
     touch = next(i for i in range(len(z)) if t[i] / 1e6 > lost and z[i] - ground < 0.05)
@@ -104,6 +99,6 @@ async def test_motor_and_unsupported_failures(sitl: Sitl) -> None:
         with pytest.raises(FailureError) as unsupported:
             await failure.inject(FailureUnit.SENSOR_AIRSPEED, FailureType.OFF, 0)
         assert _result(unsupported.value) is FailureResult.UNSUPPORTED
-    stop_pair(sitl.autopilot, sitl.plant)
-    faults = read_json(sitl.out_dir / "plant.json")["faults"]
+    sitl.stop()
+    faults = read_json(sitl.log_dir / "plant.json")["faults"]
     assert [f[:3] for f in faults] == [["MOTOR", "OFF", 3], ["MOTOR", "OK", 0]]

@@ -27,7 +27,8 @@ from pathlib import Path
 import pytest
 
 from sitl.supervisor import Child, ChildError
-from tests.sitl.procs import start_autopilot, start_plant, wall_client_params
+from sitl.testing import SitlVehicle
+from tests.sitl.procs import PAIR_CPU
 
 pytestmark = pytest.mark.sitl
 
@@ -100,44 +101,27 @@ def start_mavproxy(gcs_port: int, tmp_path: Path) -> MavProxy:
     return MavProxy(Child("mavproxy", args, cwd=state, env=env, stdin_pipe=True))
 
 
-def _session(tmp_path: Path, *autopilot_args: str) -> Iterator[Session]:
-    plant, port = start_plant(tmp_path / "sitl", "--seed", "2")
-    procs = [plant]
-    mavproxy = None
+def _session(
+    sitl_vehicle: Callable[..., SitlVehicle], tmp_path: Path, *autopilot_args: str
+) -> Iterator[Session]:
+    vehicle = sitl_vehicle(seed=2, cpu=PAIR_CPU, autopilot_args=autopilot_args)
+    mavproxy = start_mavproxy(vehicle.gcs_port, tmp_path)
     try:
-        ap = start_autopilot(
-            port,
-            tmp_path / "sitl",
-            "--gcs-port",
-            "0",
-            "--api-port",
-            "0",
-            *wall_client_params(tmp_path / "sitl"),
-            *autopilot_args,
-        )
-        procs.insert(0, ap)
-        _, line = ap.wait_line(r"gcs link on 127\.0\.0\.1:\d+", 60.0)
-        gcs_port = int(line.split("gcs link on 127.0.0.1:")[1].split(",")[0])
-        mavproxy = start_mavproxy(gcs_port, tmp_path)
-        yield Session(plant, ap, mavproxy)
+        yield Session(vehicle.plant, vehicle.autopilot, mavproxy)
     finally:
-        if mavproxy is not None:
-            mavproxy.close()
-        for proc in procs:
-            proc.terminate()
-        for proc in procs:
-            proc.stop(timeout_s=20.0)
+        mavproxy.close()
 
 
 @pytest.fixture
-def session(tmp_path: Path) -> Iterator[Session]:
-    yield from _session(tmp_path)
+def session(sitl_vehicle: Callable[..., SitlVehicle], tmp_path: Path) -> Iterator[Session]:
+    yield from _session(sitl_vehicle, tmp_path)
 
 
 @pytest.fixture
-def secure_session(tmp_path: Path) -> Iterator[Session]:
+def secure_session(sitl_vehicle: Callable[..., SitlVehicle], tmp_path: Path) -> Iterator[Session]:
     """The GCS link marked secure (the first SETUP_SIGNING is accepted there), the key kept in a file."""
-    yield from _session(tmp_path, "--secure-link", "gcs", "--signing-key", str(tmp_path / "signing.key"))
+    key = str(tmp_path / "signing.key")
+    yield from _session(sitl_vehicle, tmp_path, "--secure-link", "gcs", "--signing-key", key)
 
 
 def connect(mp: MavProxy) -> int:

@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import math
-from collections.abc import AsyncIterator
-from dataclasses import dataclass
-from pathlib import Path
+from collections.abc import AsyncIterator, Callable
 from typing import Any
 
 import pymap3d
@@ -18,40 +16,29 @@ from mavsdk.asyncio.plugins.offboard import Attitude, OffboardAsync, PositionNed
 from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
-from sitl.supervisor import Child
-from tests.sitl.procs import read_csv, start_autopilot, start_plant, stop_pair, wall_client_params
+from sitl.testing import SitlVehicle
+from tests.sitl.procs import PAIR_CPU, read_csv
 
 pytestmark = pytest.mark.sitl
 
 
-@dataclass
-class Sitl:
-    plant: Child
-    autopilot: Child
-    api_port: int
-    out_dir: Path
+Sitl = SitlVehicle  # what this file's fixtures hand the tests (and test_failure_injection's, …)
 
 
-def start_vehicle(out_dir: Path, frame: str, seed: int = 2, params: dict[str, float] | None = None) -> Sitl:
-    """Plant and autopilot for a wall-clock client, with ``params`` on top of :func:`wall_client_params`."""
-    plant, port = start_plant(out_dir, "--seed", str(seed), frame=frame)
-    wall = wall_client_params(out_dir)
-    if params:
-        path = Path(wall[1])
-        path.write_text(path.read_text(encoding="utf-8") + "".join(f"{k} = {v}\n" for k, v in params.items()))
-    ap = start_autopilot(port, out_dir, "--gcs-port", "0", "--api-port", "0", *wall, frame=frame)
-    _, line = ap.wait_line(r"api link on 127\.0\.0\.1:\d+", 60.0)
-    api_port = int(line.split("api link on 127.0.0.1:")[1].split(",")[0])
-    return Sitl(plant, ap, api_port, out_dir)
+def start_vehicle(
+    sitl_vehicle: Callable[..., SitlVehicle],
+    frame: str,
+    seed: int = 2,
+    params: dict[str, float] | None = None,
+) -> SitlVehicle:
+    """A vehicle from the plugin's factory for a wall-clock client in lockstep (the factory adds the
+    parameters a wall-clock client needs), plant and autopilot sharing one CPU."""
+    return sitl_vehicle(frame=frame, seed=seed, params=params or {}, cpu=PAIR_CPU)
 
 
 @pytest.fixture(params=["x", "+"])
-def sitl(request: pytest.FixtureRequest, tmp_path: Path) -> AsyncIterator[Sitl]:
-    vehicle = start_vehicle(tmp_path, request.param)
-    try:
-        yield vehicle
-    finally:
-        stop_pair(vehicle.autopilot, vehicle.plant)
+def sitl(request: pytest.FixtureRequest, sitl_vehicle: Callable[..., SitlVehicle]) -> SitlVehicle:
+    return start_vehicle(sitl_vehicle, request.param)
 
 
 async def first(stream: AsyncIterator[object], predicate: object, timeout_s: float) -> object:
@@ -77,7 +64,7 @@ async def local_origin(telemetry: TelemetryAsync) -> tuple[float, float, float]:
 async def test_connect_takeoff_goto_rtl_land(sitl: Sitl) -> None:
     config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     async with Mavsdk(config) as mavsdk:
-        await mavsdk.add_any_connection(f"udpout://127.0.0.1:{sitl.api_port}")
+        await mavsdk.add_any_connection(sitl.mavsdk_url)
         system = await mavsdk.first_autopilot(timeout_s=20.0)
         assert system is not None
         telemetry, action, param = TelemetryAsync(system), ActionAsync(system), ParamAsync(system)
@@ -118,11 +105,8 @@ async def test_connect_takeoff_goto_rtl_land(sitl: Sitl) -> None:
         )  # fmt: skip
         assert math.hypot(float(east), float(north)) < 1.0
     # plant ground truth agrees: it went 30 m north / 20 m east (within the origin's GPS offset) and came back
-    sitl.autopilot.terminate()
-    sitl.autopilot.wait(30.0)
-    sitl.plant.terminate()
-    sitl.plant.wait(30.0)
-    truth = read_csv(sitl.out_dir / "truth.csv")
+    sitl.stop()
+    truth = read_csv(sitl.log_dir / "truth.csv")
     far = max(range(len(truth["x_enu_m"])), key=lambda i: truth["y_enu_m"][i])
     assert truth["y_enu_m"][far] == pytest.approx(30.0, abs=0.6)
     assert truth["x_enu_m"][far] == pytest.approx(20.0, abs=0.6)
@@ -131,7 +115,7 @@ async def test_connect_takeoff_goto_rtl_land(sitl: Sitl) -> None:
 
 
 async def connect(sitl: Sitl, mavsdk: Mavsdk) -> Any:
-    await mavsdk.add_any_connection(f"udpout://127.0.0.1:{sitl.api_port}")
+    await mavsdk.add_any_connection(sitl.mavsdk_url)
     system = await mavsdk.first_autopilot(timeout_s=20.0)
     assert system is not None
     await first(TelemetryAsync(system).subscribe_health_all_ok(), bool, 60.0)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 import socket
 import subprocess
-from collections.abc import Iterator
+from collections.abc import Callable
 from dataclasses import astuple
 from pathlib import Path
 
@@ -23,7 +23,6 @@ from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from mavsdk.plugins.mission_raw import MissionItem as RawItem
 
 from autopilot.nav.mission import Command, Frame, MissionItem, MissionType
-from tests.sitl.procs import stop_pair
 from tests.sitl.test_mavsdk import Sitl, first, start_vehicle
 
 pytestmark = pytest.mark.sitl
@@ -41,12 +40,8 @@ def free_tcp_port() -> int:
 
 
 @pytest.fixture
-def vehicle(tmp_path: Path) -> Iterator[Sitl]:
-    sitl = start_vehicle(tmp_path, "x")
-    try:
-        yield sitl
-    finally:
-        stop_pair(sitl.autopilot, sitl.plant)
+def vehicle(sitl_vehicle: Callable[..., Sitl]) -> Sitl:
+    return start_vehicle(sitl_vehicle, "x")
 
 
 def example_geofence_items(lat_deg: float, lon_deg: float) -> list[RawItem]:
@@ -75,7 +70,7 @@ async def test_geofence_example_placeholder_circle_is_accepted_and_flight_goes_o
     example itself with 3.x."""
     config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     async with Mavsdk(config) as mavsdk:
-        await mavsdk.add_any_connection(f"udpout://127.0.0.1:{vehicle.api_port}")
+        await mavsdk.add_any_connection(vehicle.mavsdk_url)
         system = await mavsdk.first_autopilot(timeout_s=20.0)
         assert system is not None
         telemetry, action, raw = TelemetryAsync(system), ActionAsync(system), MissionRawAsync(system)
@@ -104,7 +99,7 @@ async def test_mavsdk_4_reads_the_version_right_after_connecting(vehicle: Sitl) 
     config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     for _ in range(ROUNDS):
         async with Mavsdk(config) as mavsdk:
-            await mavsdk.add_any_connection(f"udpout://127.0.0.1:{vehicle.api_port}")
+            await mavsdk.add_any_connection(vehicle.mavsdk_url)
             system = await mavsdk.first_autopilot(timeout_s=20.0)
             assert system is not None
             version = await InfoAsync(system).get_version()
@@ -123,7 +118,7 @@ def test_mavsdk_3_reads_the_version_like_the_firmware_version_example(
             [
                 str(mavsdk3_python),
                 str(script),
-                f"udpout://127.0.0.1:{vehicle.api_port}",
+                vehicle.mavsdk_url,
                 str(free_tcp_port()),
             ],
             capture_output=True,

@@ -10,7 +10,6 @@ import socket
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
-from pathlib import Path
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
@@ -18,8 +17,9 @@ from pymavlink.dialects.v20 import common as mavlink2
 from autopilot.mavlink import protocol_version
 from autopilot.mavlink.codec import MavlinkCodec, MAVLinkMessage
 from sitl.supervisor import Child
+from sitl.testing import VehicleSpec, start_vehicle
 from tests.protocol_version_wire import expected_frame, fields_of
-from tests.sitl.procs import start_autopilot, start_plant, stop_pair
+from tests.sitl.procs import PAIR_CPU
 
 pytestmark = pytest.mark.sitl
 protocol_version.register()  # the GCS codec decodes message 300 too (pymavlink 2.4.50 lacks it)
@@ -92,19 +92,18 @@ class Sitl:
 
 @pytest.fixture(scope="module")
 def sitl(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Sitl]:
-    out_dir: Path = tmp_path_factory.mktemp("protocol_version")
-    plant, port = start_plant(out_dir, "--seed", "5")
-    autopilot = start_autopilot(port, out_dir, "--gcs-port", "0", "--api-port", "0")
+    # module-wide, so from the harness itself rather than the function-scoped sitl_vehicle fixture
+    vehicle = start_vehicle(VehicleSpec(seed=5, cpu=PAIR_CPU), tmp_path_factory.mktemp("protocol_version"))
+    plant, autopilot = vehicle.plant, vehicle.autopilot
     gcs: Gcs | None = None
     try:
-        _, line = autopilot.wait_line(r"gcs link on 127\.0\.0\.1:\d+", 60.0)
-        gcs = Gcs(int(line.split("gcs link on 127.0.0.1:")[1].split(",")[0]))
+        gcs = Gcs(vehicle.gcs_port)
         gcs.exchange(gcs.mav.heartbeat_encode(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, 0))
         yield Sitl(plant, autopilot, gcs)
     finally:
         if gcs is not None:
             gcs.close()
-        stop_pair(autopilot, plant)
+        vehicle.stop()
 
 
 def _check_sitl_reply(replies: list[tuple[MAVLinkMessage, bytes]], command: int) -> None:

@@ -11,7 +11,7 @@ collects everything the vehicle sent meanwhile: not one COMMAND_ACK, PARAM_VALUE
 from __future__ import annotations
 
 import random
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,8 +21,9 @@ from pymavlink.dialects.v20 import common as m2
 from autopilot.mavlink.codec import MavlinkCodec
 from autopilot.mavlink.signing import save_key, wall_timestamp
 from sitl.supervisor import Child
+from sitl.testing import SitlVehicle
 from tests.sitl.gcs import GCS_COMPID, GCS_SYSID, VEHICLE, Gcs, armable
-from tests.sitl.procs import read_json, start_autopilot, start_plant, stop_pair, wall_client_params
+from tests.sitl.procs import PAIR_CPU, read_json, stop_pair
 
 pytestmark = pytest.mark.sitl
 
@@ -70,23 +71,21 @@ class Signed:
 
 
 @pytest.fixture
-def signed_vehicle(tmp_path: Path) -> Iterator[Signed]:
+def signed_vehicle(sitl_vehicle: Callable[..., SitlVehicle], tmp_path: Path) -> Iterator[Signed]:
     key_file = tmp_path / "signing.key"
     save_key(key_file, KEY)
-    plant, port = start_plant(tmp_path, "--seed", "2")
-    autopilot = start_autopilot(port, tmp_path, "--signing-key", str(key_file), *wall_client_params(tmp_path))
+    vehicle = sitl_vehicle(seed=2, cpu=PAIR_CPU, autopilot_args=("--signing-key", str(key_file)))
+    plant, autopilot = vehicle.plant, vehicle.autopilot
     gcs: Gcs | None = None
     try:
-        _, line = autopilot.wait_line(r"gcs link on 127\.0\.0\.1:\d+", 60.0)
-        gcs = Gcs(int(line.split("gcs link on 127.0.0.1:")[1].split(",")[0]))
+        gcs = Gcs(vehicle.gcs_port)
         _signed(gcs.codec, KEY)
         gcs.exchange()  # a signed HEARTBEAT and PING: the vehicle streams to the peers it heard from
         gcs.first(armable, 60.0, "SYS_STATUS with the pre-arm check passed")
-        yield Signed(gcs, plant, autopilot, tmp_path)
+        yield Signed(gcs, plant, autopilot, vehicle.log_dir)
     finally:
         if gcs is not None:
             gcs.close()
-        stop_pair(autopilot, plant)
 
 
 def test_ten_thousand_frames_of_each_type_unsigned_or_wrongly_signed_do_nothing(

@@ -127,7 +127,7 @@ def test_wind_gusts_and_faults_sweep_too(tmp_path: Path) -> None:
         ('[fly]\ntrajectory = { kind = "spiral" }\n', "fly.trajectory.kind",
          "one of hover, step, circle, figure8"),
         ('[fly]\ntrajectory = { kind = "hover", alt_m = 0.1 }\n', "fly.trajectory.alt_m", "a number in [0.5"),
-        ('[fly]\ntrajectory = { kind = "step", step_m = [0, 0, -9] }\n', "fly.trajectory.step_m",
+        ('[fly]\ntrajectory = { kind = "step", step_enu_m = [0, 0, -9] }\n', "fly.trajectory.step_enu_m",
          "ends at least 0.5 m above home"),
         ("[criteria]\nmax_tilt_deg = 200\n[fly]\nwaypoints = [[0,0,1]]\n", "criteria.max_tilt_deg",
          "[0, 180]"),

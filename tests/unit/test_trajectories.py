@@ -52,7 +52,7 @@ def test_circle_radius_centre_and_period() -> None:
 
 
 def test_step_goes_at_once() -> None:
-    traj = ReferenceTrajectory("step", step_m=(1.0, -2.0, 0.5), hover_s=3.0)
+    traj = ReferenceTrajectory("step", step_enu_m=(1.0, -2.0, 0.5), hover_s=3.0)
     assert traj.reference(2.999)[0] == (0.0, 0.0, 5.0)
     assert traj.reference(3.001)[0] == (1.0, -2.0, 5.5)
 
@@ -64,8 +64,8 @@ def test_step_goes_at_once() -> None:
         ({"kind": "hover", "alt_m": 0.2}, "alt_m"),
         ({"kind": "circle", "radius_m": -1.0}, "radius_m"),
         ({"kind": "circle", "freq_hz": math.nan}, "freq_hz"),
-        ({"kind": "step", "step_m": (0.0, 0.0, -5.0)}, "step_m"),
-        ({"kind": "step", "step_m": (math.inf, 0.0, 0.0)}, "step_m[0]"),
+        ({"kind": "step", "step_enu_m": (0.0, 0.0, -5.0)}, "step_enu_m"),
+        ({"kind": "step", "step_enu_m": (math.inf, 0.0, 0.0)}, "step_enu_m[0]"),
     ],
 )
 def test_bad_trajectories_are_refused_by_field(kwargs: dict[str, object], field: str) -> None:
@@ -77,7 +77,7 @@ def test_bad_trajectories_are_refused_by_field(kwargs: dict[str, object], field:
 def test_parse_trajectory_and_the_autopilot_option() -> None:
     traj = parse_trajectory("circle:radius_m=1.5, freq_hz=0.25,alt_m=4,duration_s=30")
     assert traj == ReferenceTrajectory("circle", alt_m=4.0, duration_s=30.0, radius_m=1.5, freq_hz=0.25)
-    assert parse_trajectory("step:step_m=1/0/-0.5").step_m == (1.0, 0.0, -0.5)
+    assert parse_trajectory("step:step_enu_m=1/0/-0.5").step_enu_m == (1.0, 0.0, -0.5)
     assert parse_trajectory("hover") == ReferenceTrajectory("hover")
     config = config_from_args(build_parser().parse_args(["--trajectory", "figure8:radius_m=2"]), environ={})
     assert config.trajectory == ReferenceTrajectory("figure8", radius_m=2.0) and config.script is None
@@ -89,7 +89,7 @@ def test_parse_trajectory_and_the_autopilot_option() -> None:
         ("circle:speed=3", "'speed=3': expected NAME=VALUE with NAME one of"),
         ("circle:radius_m", "'radius_m': expected NAME=VALUE"),
         ("circle:radius_m=big", "radius_m: expected a number, got 'big'"),
-        ("step:step_m=1/2", "step_m: expected E/N/U"),
+        ("step:step_enu_m=1/2", "step_enu_m: expected E/N/U"),
         ("spiral", "kind: expected one of hover, step, circle, figure8"),
     ],
 )
