@@ -53,6 +53,7 @@ from autopilot.params import ParamStore
 from autopilot.rotation import Vec3
 from autopilot.sensor_validity import SensorValidity
 from autopilot.setpoint_script import ScriptFeeder, SetpointSource
+from autopilot.truth_source import TruthSource
 
 log = logging.getLogger("autopilot")
 
@@ -99,7 +100,7 @@ class FlightCore:
         self.period_us = round(1e6 / self.att_hz)
         self.pos_every = max(1, round(self.att_hz / params.get_int("LOOP_POS_HZ")))
         self.estimator = Estimator()
-        self._fixed_origin = origin_lla
+        self._truth = TruthSource(origin_lla)
         if origin_lla is not None:
             self.estimator.set_origin(*origin_lla)
         self.cascade = Cascade(vehicle, params)
@@ -121,16 +122,12 @@ class FlightCore:
         self.t0_us: int | None = None  # time of the first sample of the current timeline
         self.sensor_time_us = 0
         self.gps: GpsSample | None = None
-        self.truth: GroundTruth | None = None
-        self._truth_local = False
         self.rotor_norm: tuple[float, float, float, float] = _STOPPED
         self.thrust_norm = 0.0
         self.att_sp: AttitudeSetpoint | None = None
         self.rotor_command: RotorCommand | None = None  # the mixer's last output
         self._flown: tuple[int, VehicleState, RotorCommand, Vec4, AttitudeSetpoint] | None = None
         self.last_sp: TrajectorySetpoint | None = None
-        self._truth_origin: tuple[float, float, float] | None = None
-        self._truth_frame: LocalFrame | None = None
         self._frame: LocalFrame | None = None
         self._estimate_ready = False
         self._nav_out: NavOutput | None = None
@@ -161,7 +158,7 @@ class FlightCore:
             self.cascade.position.reset()
             self.att_sp = None
             self.t0_us = t_us
-            self._truth_origin = self._truth_frame = None
+            self._truth.new_timeline()
             self._last_fix_us = None
             # no resuming on a new timeline: arming again is the operator's
             self.navigator.commander.disarm_for("Disarmed: simulator restarted")
@@ -187,8 +184,12 @@ class FlightCore:
     def on_truth(self, truth: GroundTruth, *, local: bool = False) -> None:
         """The simulator's true state (what ``ground_truth`` mode flies on). ``local``: its ``pos_enu_m``
         is in this core's local frame already (an in-process plant sharing the origin)."""
-        self.truth = truth
-        self._truth_local = local
+        self._truth.on_truth(truth, local=local)
+
+    @property
+    def truth(self) -> GroundTruth | None:
+        """The simulator's latest true state, as received (None before the first)."""
+        return self._truth.truth
 
     def on_simulator_lost(self) -> None:
         """The wall-clock watchdog found the simulator silent: sensors unhealthy; if armed, the failsafe
@@ -378,7 +379,7 @@ class FlightCore:
     def state(self) -> VehicleState | None:
         """The state flown on: the estimate once aligned (the truth in ground-truth mode); None before."""
         if self.ground_truth:
-            return self._truth_state()
+            return self._truth.state()
         if not self._estimate_ready:
             # the full status snapshot is costly; once aligned, the estimator stays aligned until reset
             status = self.estimator.status()
@@ -387,24 +388,10 @@ class FlightCore:
                 return None
         return self.estimator.state()
 
-    def _truth_state(self) -> VehicleState | None:
-        truth = self.truth
-        if truth is None:
-            return None
-        frame = self._truth_frame
-        if frame is None:
-            self._truth_origin = self._fixed_origin or (truth.lat_deg, truth.lon_deg, truth.alt_amsl_m)
-            frame = self._truth_frame = LocalFrame(*self._truth_origin)
-        if self._truth_local:
-            pos = truth.pos_enu_m
-        else:
-            pos = frame.geodetic_to_enu(truth.lat_deg, truth.lon_deg, truth.alt_amsl_m)
-        return VehicleState(truth.timestamp_us, pos, truth.vel_enu_m_s, truth.q_enu_flu, truth.rate_flu_rad_s)
-
     @property
     def origin_lla(self) -> tuple[float, float, float] | None:
         """Geodetic origin (lat [deg], lon [deg], alt [m AMSL]) of the local frame, once known."""
-        return self._truth_origin if self.ground_truth else self.estimator.origin_lla
+        return self._truth.origin_lla if self.ground_truth else self.estimator.origin_lla
 
     def local_frame(self) -> LocalFrame | None:
         """The geodetic frame of the local origin (None until the origin is known)."""
