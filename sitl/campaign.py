@@ -32,6 +32,13 @@ from sitl.testing import SitlVehicle, VehicleSpec, start_vehicle
 DEFAULT_TIME_LIMIT_S = 300.0
 """Simulated seconds a mission case may take when the scenario sets no time limit."""
 
+
+def mission_end_s(limit_s: float) -> float:
+    """Simulated time [s] a mission case is flown to at most: past its limit, so that a slow mission is
+    judged by the time-limit criterion rather than cut short."""
+    return limit_s * 1.05 + 10.0
+
+
 _ARMED = 128  # MAV_MODE_FLAG_SAFETY_ARMED
 
 
@@ -79,7 +86,7 @@ def run_case(scenario: Scenario, log_dir: Path, transport: str = "udp") -> CaseR
             # process imports this module's siblings too and should start fast
             from sitl import campaign_inprocess  # noqa: PLC0415
 
-            samples, texts, sim_s = campaign_inprocess.fly(scenario, log_dir, limit * 1.05 + 10.0)
+            samples, texts, sim_s = campaign_inprocess.fly(scenario, log_dir, mission_end_s(limit))
         elif transport == "udp":
             vehicle = start_vehicle(_spec(scenario), log_dir)
             if traj is not None:
@@ -131,7 +138,7 @@ def _fly_mission(vehicle: SitlVehicle, scenario: Scenario, limit: float) -> None
         return not armed[0]
 
     try:
-        vehicle.wait_until(disarmed, limit * 1.05 + 10.0, what="the end of the mission (disarmed)")
+        vehicle.wait_until(disarmed, mission_end_s(limit), what="the end of the mission (disarmed)")
     except AssertionError:
         if vehicle.sim_time_s < limit:
             raise  # not a slow mission: the simulation stopped or a process died

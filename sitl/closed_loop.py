@@ -133,12 +133,12 @@ class InProcessVehicle:
         faults.update(t_us)
         w_max = self.vehicle.rotor_speed_max_rad_s
         n = out.rotor_norm if out.armed else (0.0, 0.0, 0.0, 0.0)
-        speeds = (n[0] * w_max, n[1] * w_max, n[2] * w_max, n[3] * w_max)
+        speeds_rad_s = (n[0] * w_max, n[1] * w_max, n[2] * w_max, n[3] * w_max)
         if faults.any:
-            speeds = faults.motors(speeds, t_us)
+            speeds_rad_s = faults.motors(speeds_rad_s, t_us)
         if self.gusts is not None:
             self.plant.set_wind(self.gusts.wind_enu_m_s(t_us))
-        y, t_next = self.plant.advance_array(state, speeds, self.step_s)
+        y, t_next = self.plant.advance_array(state, speeds_rad_s, self.step_s)
         self.state = self.plant.state_of(y, t_next)
 
     def run_until(self, done: Callable[[], bool], limit_s: float) -> bool:

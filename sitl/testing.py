@@ -326,17 +326,8 @@ def start_vehicle(spec: VehicleSpec, log_dir: Path) -> SitlVehicle:
     sim_port = probe.getsockname()[1]
     probe.close()
     plant_cmd = [
-        *(
-            sys.executable,
-            "-m",
-            "sitl.cli",
-            "plant",
-            *common,
-            "--port",
-            str(sim_port),
-            "--seed",
-            str(spec.seed),
-        ),
+        *(sys.executable, "-m", "sitl.cli", "plant", *common),
+        *("--port", str(sim_port), "--seed", str(spec.seed)),
         *("--speed-factor", f"{spec.speed_factor:g}", "--truth-log", str(log_dir / "truth.csv")),
         *("--summary-json", str(log_dir / "plant.json")),
         f"--truth-out=127.0.0.1:{truth_sock.getsockname()[1]}",
