@@ -152,6 +152,9 @@ def _advance(y: FloatArray, cmd: FloatArray, n: int, h: float, P: FloatArray, F:
     k1, k2, k3, k4 = np.empty(_N), np.empty(_N), np.empty(_N), np.empty(_N)
     tmp = np.empty(_N)
     h2, h6 = 0.5 * h, h / 6.0
+    # the velocity at the start [m/s, ENU], and whether the ground took some of it away since
+    v0x, v0y, v0z = y[3], y[4], y[5]
+    stopped = False
     for _ in range(n):
         _derivative(y, cmd, P, F, fo, k1)
         for i in range(_N):
@@ -171,7 +174,9 @@ def _advance(y: FloatArray, cmd: FloatArray, n: int, h: float, P: FloatArray, F:
         y[8] /= qn
         y[9] /= qn
         if F[3] and y[2] <= 0.0:
+            vx, vy, vz = y[3], y[4], y[5]
             _ground_contact(y, cmd, P, F, fo, k1)
+            stopped = stopped or y[3] != vx or y[4] != vy or y[5] != vz
     if not F[0]:
         y[13], y[14], y[15], y[16] = cmd[0], cmd[1], cmd[2], cmd[3]
     # what an ideal accelerometer reads at the final state
@@ -187,6 +192,29 @@ def _advance(y: FloatArray, cmd: FloatArray, n: int, h: float, P: FloatArray, F:
         sf[0] = fo[4] * inv_m
         sf[1] = fo[5] * inv_m
         sf[2] = (fo[0] + fo[6]) * inv_m
+    if stopped:
+        # a touchdown in this advance: the ground stopped the vehicle within it, so the reading is the
+        # mean specific force over the advance, Rᵀ (Δv / (n h) + g ẑ) (what an accelerometer that
+        # integrates over the period reports), or the estimator keeps integrating the descent through
+        # the ground (tests/unit/test_dynamics.py::test_touchdown_reaches_the_accelerometer)
+        qw, qx, qy, qz = y[6], y[7], y[8], y[9]
+        s = 1.0 / (n * h)
+        ex, ey, ez = (y[3] - v0x) * s, (y[4] - v0y) * s, (y[5] - v0z) * s + _G
+        sf[0] = (
+            (1.0 - 2.0 * (qy * qy + qz * qz)) * ex
+            + 2.0 * (qx * qy + qw * qz) * ey
+            + 2.0 * (qx * qz - qw * qy) * ez
+        )
+        sf[1] = (
+            2.0 * (qx * qy - qw * qz) * ex
+            + (1.0 - 2.0 * (qx * qx + qz * qz)) * ey
+            + 2.0 * (qy * qz + qw * qx) * ez
+        )
+        sf[2] = (
+            2.0 * (qx * qz + qw * qy) * ex
+            + 2.0 * (qy * qz - qw * qx) * ey
+            + (1.0 - 2.0 * (qx * qx + qy * qy)) * ez
+        )
 
 
 def _clamp_speed(w: float, w_max: float) -> float:

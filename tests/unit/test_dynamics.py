@@ -580,6 +580,29 @@ def test_dropped_vehicle_lands_without_sinking_or_bouncing() -> None:
     assert max_z_after == 0.0
 
 
+@pytest.mark.parametrize("vel_enu_m_s", [(0.0, 0.0, -1.5), (0.8, -0.6, -0.7)])
+def test_touchdown_reaches_the_accelerometer(vel_enu_m_s: tuple[float, float, float]) -> None:
+    """Velocity integrated from the accelerometer, ``Σ (R f − g ẑ) dt``, stays the true velocity through a
+    touchdown at the autopilot's 4 ms period: the step in which the ground stops the vehicle reads the
+    mean contact force. Before, that step read only +g, and an estimator kept the descent (0.5 m/s) for
+    seconds: after a landing its height read up to 0.76 m below the ground."""
+    plant = Plant(builtin(Frame.X))  # lag, rotor gyro, drag and ground contact as the vehicle file has
+    w = 0.8 * hover(plant.vehicle)
+    state = plant.initial_state((0.0, 0.0, 0.4), yaw_rad=0.7, vel_enu_m_s=vel_enu_m_s)
+    dt = 0.004
+    v_imu = np.array(state.vel_enu_m_s)
+    landed_steps = 0
+    for _ in range(250):
+        state = plant.advance(state, (w, w, w, w), dt)
+        r = np.array(quat_to_matrix(state.q_enu_flu)).reshape(3, 3)
+        v_imu += (r @ np.array(state.specific_force_flu_m_s2) - (0.0, 0.0, G)) * dt
+        # exact for the touchdown step; elsewhere the end-of-step reading, within RK4's smoothness
+        assert np.allclose(v_imu, state.vel_enu_m_s, rtol=0.0, atol=0.02), (state.time_us, v_imu)
+        landed_steps += state.on_ground
+    assert landed_steps > 100  # it did land, and rested
+    assert np.allclose(v_imu, (0.0, 0.0, 0.0), rtol=0.0, atol=0.02)
+
+
 def test_tilted_sliding_tumbling_landing_comes_to_rest_level() -> None:
     """The documented resting state: level, yaw kept, no velocity, no rate — no sliding along the ground."""
     options = PlantOptions(motor_lag=True, rotor_gyro=True, drag=False, ground_contact=True)
