@@ -52,6 +52,9 @@ class TrajectorySetpoint:
         acc_enu_m_s2: desired acceleration ẍ_d (feed-forward) [m/s², ENU] or None for zero.
         yaw_rad: desired yaw ψ_d [rad], ENU convention (0 = nose east, +π/2 = nose north).
         yaw_rate_rad_s: desired yaw rate feed-forward [rad/s].
+        xy_open_loop: the horizontal command is ``acc_enu_m_s2``'s east and north alone: no position,
+            velocity or integral terms on x and y (ALTCTL, whose sticks set the tilt through the
+            horizontal acceleration; the z axis stays closed-loop).
     """
 
     timestamp_us: int
@@ -60,6 +63,7 @@ class TrajectorySetpoint:
     acc_enu_m_s2: Vec3 | None = None
     yaw_rad: float = 0.0
     yaw_rate_rad_s: float = 0.0
+    xy_open_loop: bool = False
 
 
 @dataclass(frozen=True, slots=True)

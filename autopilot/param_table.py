@@ -11,50 +11,14 @@ Units are for people (deg, Hz); the laws take SI, converted once in ``autopilot.
 
 from __future__ import annotations
 
-import enum
 from collections.abc import Mapping
-from dataclasses import dataclass
 
+from autopilot.param_def import ParamDef, ParamType
+from autopilot.param_def import float_param as _f
+from autopilot.param_def import int_param as _i
+from autopilot.param_manual import MANUAL_PARAMS
 
-class ParamType(enum.Enum):
-    """Storage type on the wire (MAVLink MAV_PARAM_TYPE_REAL32 / INT32)."""
-
-    FLOAT = "float"
-    INT = "int"
-
-
-@dataclass(frozen=True, slots=True)
-class ParamDef:
-    """Declaration of one parameter.
-
-    Attributes:
-        name: MAVLink name, at most 16 characters, upper snake case.
-        type: float or int.
-        default: value at first boot.
-        min: smallest accepted value (inclusive).
-        max: largest accepted value (inclusive).
-        unit: display unit ("" when dimensionless).
-        description: physical meaning, one sentence.
-        group: documentation group.
-    """
-
-    name: str
-    type: ParamType
-    default: float
-    min: float
-    max: float
-    unit: str
-    description: str
-    group: str
-
-
-def _f(name: str, default: float, lo: float, hi: float, unit: str, group: str, description: str) -> ParamDef:
-    return ParamDef(name, ParamType.FLOAT, default, lo, hi, unit, description, group)
-
-
-def _i(name: str, default: int, lo: int, hi: int, unit: str, group: str, description: str) -> ParamDef:
-    return ParamDef(name, ParamType.INT, float(default), float(lo), float(hi), unit, description, group)
-
+__all__ = ["PARAMS", "PARAMS_BY_NAME", "ParamDef", "ParamType"]
 
 _POS = "Position control (seed eq. 21-22)"
 _TILT = "Tilt and thrust (seed eq. 27-28)"
@@ -66,7 +30,7 @@ _NAV = "Navigation (PX4 names and meanings)"
 _SYS = "System"
 _FS = "Failsafes and arming checks (PX4 names; defaults PX4's unless the description says otherwise)"
 
-PARAMS: tuple[ParamDef, ...] = (
+_CONTROL: tuple[ParamDef, ...] = (
     # --- position PID, one gain per world axis (ENU x East, y North, z Up) -----------------------
     _f("PC_X_P", 1.2, 0.0, 20.0, "1/s^2", _POS, "Position gain k_p on the east axis: m/s^2 per m of error."),
     _f("PC_Y_P", 1.2, 0.0, 20.0, "1/s^2", _POS, "Position gain k_p on the north axis."),
@@ -331,6 +295,9 @@ PARAMS: tuple[ParamDef, ...] = (
         "delays seen (at most LOOP_SPIN_US: fixed).",
     ),
 )
+
+PARAMS: tuple[ParamDef, ...] = (*_CONTROL, *MANUAL_PARAMS)
+"""Every parameter, in the order of the generated docs."""
 
 PARAMS_BY_NAME: Mapping[str, ParamDef] = {p.name: p for p in PARAMS}
 

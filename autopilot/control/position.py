@@ -106,8 +106,12 @@ class PositionPid:
             ex = ey = ez = px = py = pz = 0.0
 
         # eq. (22) with the previous integral contribution
-        ax = adx + kdx * (vdx - vx) + px + self._int_x
-        ay = ady + kdy * (vdy - vy) + py + self._int_y
+        if sp.xy_open_loop:  # the sticks' tilt (ALTCTL): eq. (22)'s feed-forward term only
+            ax, ay = adx, ady
+            ex = ey = 0.0  # nothing to integrate horizontally: the integrators keep their value
+        else:
+            ax = adx + kdx * (vdx - vx) + px + self._int_x
+            ay = ady + kdy * (vdy - vy) + py + self._int_y
         az_unsat = adz + kdz * (vdz - vz) + pz + self._int_z
 
         az = min(g.acc_up_max_m_s2, max(-g.acc_down_max_m_s2, az_unsat))

@@ -15,6 +15,7 @@ from collections.abc import Callable
 
 from pymavlink.dialects.v20 import common as m2
 
+from autopilot.mavlink import manual
 from autopilot.mavlink.codec import MavlinkCodec, MAVLinkMessage
 from autopilot.mavlink.frames import (
     enu_to_ned,
@@ -28,7 +29,7 @@ from autopilot.mavlink.frames import (
 )
 from autopilot.mavlink.px4_modes import custom_mode
 from autopilot.mavlink.telemetry import SENSOR_BITS, TelemetrySnapshot
-from autopilot.nav.types import FlightMode
+from autopilot.nav.types import MANUAL_MODES, FlightMode
 from autopilot.rotation import Vec3, quat_yaw
 
 Encoder = Callable[[MavlinkCodec, TelemetrySnapshot], MAVLinkMessage | None]
@@ -74,7 +75,11 @@ def heartbeat(codec: MavlinkCodec, s: TelemetrySnapshot) -> MAVLinkMessage:
     base = m2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | m2.MAV_MODE_FLAG_STABILIZE_ENABLED
     if s.armed:
         base |= m2.MAV_MODE_FLAG_SAFETY_ARMED
-    if s.mode in (FlightMode.POSCTL, FlightMode.OFFBOARD):
+    if s.mode in MANUAL_MODES:  # PX4: manual input in the stick modes, guided in POSCTL
+        base |= m2.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        if s.mode is FlightMode.POSCTL:
+            base |= m2.MAV_MODE_FLAG_GUIDED_ENABLED
+    elif s.mode is FlightMode.OFFBOARD:
         base |= m2.MAV_MODE_FLAG_GUIDED_ENABLED
     else:
         base |= m2.MAV_MODE_FLAG_AUTO_ENABLED | m2.MAV_MODE_FLAG_GUIDED_ENABLED
@@ -99,6 +104,10 @@ def sys_status(codec: MavlinkCodec, s: TelemetrySnapshot) -> MAVLinkMessage:
         present |= m2.MAV_SYS_STATUS_GEOFENCE
     if not s.fence_breached:  # MAVProxy says "fence breach" when the health bit is clear, fence or not
         health |= m2.MAV_SYS_STATUS_GEOFENCE
+    if s.rc is not None:  # stick input seen: an RC receiver (MAVSDK's rc_status reads this bit)
+        present |= m2.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
+        if s.rc_fresh:
+            health |= m2.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
     load = min(1000, round(10.0 * s.loop.late_p99_us / max(1.0, s.loop.period_us) * 100.0))
     return codec.mav.sys_status_encode(
         present, present, health, load, round(s.battery_voltage_v * 1000.0), -1,
@@ -233,6 +242,11 @@ def global_position_int(codec: MavlinkCodec, s: TelemetrySnapshot) -> MAVLinkMes
     )  # fmt: skip
 
 
+def rc_channels(codec: MavlinkCodec, s: TelemetrySnapshot) -> MAVLinkMessage | None:
+    """RC_CHANNELS: the sticks' channels (:func:`autopilot.mavlink.manual.rc_channels`)."""
+    return manual.rc_channels(codec, _ms(s), s.rc, fresh=s.rc_fresh)
+
+
 def position_target_local_ned(codec: MavlinkCodec, s: TelemetrySnapshot) -> MAVLinkMessage | None:
     """POSITION_TARGET_LOCAL_NED: the trajectory setpoint the position loop follows."""
     if s.state is None or s.setpoint is None:
@@ -314,6 +328,7 @@ ENCODERS: dict[int, Encoder] = {
     m2.MAVLINK_MSG_ID_VFR_HUD: vfr_hud,
     m2.MAVLINK_MSG_ID_ALTITUDE: altitude,
     m2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: global_position_int,
+    m2.MAVLINK_MSG_ID_RC_CHANNELS: rc_channels,
     m2.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: position_target_local_ned,
     m2.MAVLINK_MSG_ID_ATTITUDE_TARGET: attitude_target,
     m2.MAVLINK_MSG_ID_ESTIMATOR_STATUS: estimator_status,

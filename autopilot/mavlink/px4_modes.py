@@ -4,13 +4,17 @@ from __future__ import annotations
 
 from autopilot.nav.types import FlightMode
 
+_MAIN_ALTCTL = 2
 _MAIN_POSCTL = 3
 _MAIN_AUTO = 4
 _MAIN_OFFBOARD = 6
+_MAIN_STABILIZED = 7
 
 # (main mode, sub mode) of each mode we fly
 PX4_MODE: dict[FlightMode, tuple[int, int]] = {
     FlightMode.POSCTL: (_MAIN_POSCTL, 0),
+    FlightMode.ALTCTL: (_MAIN_ALTCTL, 0),
+    FlightMode.STABILIZED: (_MAIN_STABILIZED, 0),
     FlightMode.AUTO_TAKEOFF: (_MAIN_AUTO, 2),
     FlightMode.AUTO_LOITER: (_MAIN_AUTO, 3),
     FlightMode.AUTO_MISSION: (_MAIN_AUTO, 4),
@@ -23,13 +27,11 @@ _BY_PAIR = {pair: mode for mode, pair in PX4_MODE.items()}
 # PX4 modes that exist but this vehicle does not fly (refused, not faked)
 PX4_UNSUPPORTED: dict[tuple[int, int], str] = {
     (1, 0): "MANUAL",
-    (2, 0): "ALTCTL",
     (4, 1): "AUTO.READY",
     (4, 7): "AUTO.RTGS",
     (4, 8): "AUTO.FOLLOW_TARGET",
     (4, 9): "AUTO.PRECLAND",
     (5, 0): "ACRO",
-    (7, 0): "STABILIZED",
     (8, 0): "RATTITUDE",
 }
 

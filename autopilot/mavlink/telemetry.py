@@ -19,6 +19,7 @@ from autopilot.geodesy import LocalFrame
 from autopilot.health import LoopHealthReport
 from autopilot.messages import GpsSample, TrajectorySetpoint, VehicleState
 from autopilot.nav.failsafe import Action
+from autopilot.nav.manual_input import ManualInput
 from autopilot.nav.types import FlightMode, Home, LandedState
 
 m2 = mavlink2
@@ -42,6 +43,7 @@ DEFAULT_STREAMS_HZ: dict[int, float] = {
     m2.MAVLINK_MSG_ID_ATTITUDE_TARGET: 10.0,
     m2.MAVLINK_MSG_ID_ESTIMATOR_STATUS: 1.0,
     m2.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 1.0,
+    m2.MAVLINK_MSG_ID_RC_CHANNELS: 5.0,  # PX4 GCS link: 5 Hz (sent once stick input has come)
 }
 
 SENSOR_BITS = (
@@ -82,6 +84,8 @@ class TelemetrySnapshot:
         terminated: flight termination is in force.
         fence_enabled: a geofence is configured (zones or a distance limit).
         fence_breached: the position is outside the geofence.
+        rc: the latest stick reading (None: none since boot).
+        rc_fresh: that reading is within ``COM_RC_LOSS_T``.
     """
 
     time_boot_us: int
@@ -108,6 +112,8 @@ class TelemetrySnapshot:
     terminated: bool = False
     fence_enabled: bool = False
     fence_breached: bool = False
+    rc: ManualInput | None = None
+    rc_fresh: bool = False
 
 
 def snapshot_of(
@@ -157,4 +163,6 @@ def snapshot_of(
         or params.get("GF_MAX_HOR_DIST") > 0.0
         or params.get("GF_MAX_VER_DIST") > 0.0,
         fence_breached=c.fence_breach is not None,
+        rc=nav.manual.latest,
+        rc_fresh=nav.sticks(now_us) is not None,
     )

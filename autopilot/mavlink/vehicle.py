@@ -10,6 +10,8 @@ One :class:`VehicleService` per link (PX4 has per-link stream rates); all of the
   the sender within the same call; a retransmitted command (same sender, command and parameters
   within ``_DEDUPE_S`` of wall time) gets the same ACK again without being run twice.
 * SET_POSITION_TARGET_* / SET_ATTITUDE_TARGET → :mod:`autopilot.mavlink.offboard`.
+* MANUAL_CONTROL / RC_CHANNELS_OVERRIDE → :mod:`autopilot.mavlink.manual` → the navigator's sticks
+  (a refused one is counted and gets a STATUSTEXT, at most one a second).
 * PING and TIMESYNC are answered.
 
 :meth:`VehicleService.poll` sends the 1 Hz HEARTBEAT, the progress of long actions (NAV_TAKEOFF) and
@@ -27,7 +29,7 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import common as m2
 
 from autopilot.geodesy import LocalFrame
-from autopilot.mavlink import offboard
+from autopilot.mavlink import manual, offboard
 from autopilot.mavlink.codec import MavlinkCodec, MAVLinkMessage
 from autopilot.mavlink.commands import COMMANDS, CommandRequest
 from autopilot.mavlink.encoders import ENCODERS, heartbeat, loop_health_values
@@ -133,6 +135,8 @@ class VehicleService:
         self.mute: Callable[[bool], None] = _ignore
         self.signing = Signing()  # the ground links' (the ground interface gives its own)
         self.link_secure = False  # this link may set the first signing key
+        self._override = manual.OverrideChannels()  # this link's RC_CHANNELS_OVERRIDE channels
+        self._stick_warned_us = -(10**12)  # last STATUSTEXT about a refused stick message [µs, wall]
 
     def statustext(
         self, text: str, severity: int = m2.MAV_SEVERITY_INFO, to: Address | None = None
@@ -176,6 +180,8 @@ class VehicleService:
             if msg.tc1 == 0:
                 return [Outgoing(self._mav.timesync_encode(now_us * 1000, msg.ts1), sender)]
             return []
+        if kind in ("MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE"):
+            return self._sticks(msg, sender, now_us)
         if kind in ("SET_ATTITUDE_TARGET", "SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT"):
             if msg.target_system not in (0, self.system_id):
                 return []
@@ -195,6 +201,26 @@ class VehicleService:
         key = bytes(msg.secret_key)
         self.signing.set_key(key, int(msg.initial_timestamp))
         return "Signing enabled" if self.signing.active else "Signing disabled"
+
+    def _sticks(self, msg: MAVLinkMessage, sender: Address, now_us: int) -> list[Outgoing]:
+        """A stick message: the reading to the navigator, or counted and (once a second) answered."""
+        nav = self.nav
+        at_us = nav.commander.link_now_us(self._clock_us())
+        params = nav.params
+        if msg.get_type() == "MANUAL_CONTROL":
+            reading = manual.from_manual_control(msg, self.system_id, params, at_us)
+        else:
+            reading = self._override.update(msg, self.system_id, params, at_us)
+        if reading is None:
+            return []
+        if isinstance(reading, manual.Refused):
+            nav.manual.on_rejected()
+            if now_us - self._stick_warned_us < 1_000_000:
+                return []
+            self._stick_warned_us = now_us
+            return [self.statustext(reading.reason, m2.MAV_SEVERITY_WARNING, sender)]
+        nav.manual.on_input(reading)
+        return []
 
     def _setpoint(self, msg: MAVLinkMessage, sender: Address) -> list[Outgoing]:
         now_us = self._clock_us()

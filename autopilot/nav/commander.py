@@ -33,7 +33,7 @@ from autopilot.nav.failsafe import NO_FAILSAFE, Action, Decision, Failsafe
 from autopilot.nav.geofence import Geofence, stopping_point
 from autopilot.nav.land_detector import LandDetector
 from autopilot.nav.safety import HEALTHY, Conditions, Health, arming_refusal, failsafe_triggers
-from autopilot.nav.types import ACCEPTED, Events, FlightMode, Home, LandedState, Outcome, Result
+from autopilot.nav.types import ACCEPTED, MANUAL_MODES, Events, FlightMode, Home, LandedState, Outcome, Result
 from autopilot.params import ParamStore
 from autopilot.rotation import Vec3, quat_yaw
 
@@ -51,8 +51,8 @@ class Readiness(enum.Enum):
 class ArmingListener(Protocol):
     """The navigator's part in arming: its mode's own checks, and its reaction to arm and disarm."""
 
-    def arming_refusal(self) -> Outcome | None:
-        """Why the current mode cannot be armed in, or None."""
+    def arming_refusal(self, now_us: int) -> Outcome | None:
+        """Why the current mode cannot be armed in at ``now_us`` [µs], or None."""
 
     def on_armed(self, state: VehicleState) -> None:
         """The vehicle armed at ``state``."""
@@ -66,6 +66,12 @@ class ArmingListener(Protocol):
 
     def offboard_lost(self, now_us: int) -> bool:
         """The operator chose OFFBOARD and its setpoints are older than ``COM_OF_LOSS_T``."""
+
+    def manual_lost(self, now_us: int) -> bool:
+        """Stick input came once and stopped for ``COM_RC_LOSS_T``."""
+
+    def takeoff_requested(self, now_us: int) -> bool:
+        """On the ground in a manual mode, the sticks ask to take off."""
 
 
 def _no_fence(_fence: Geofence) -> None:
@@ -94,6 +100,7 @@ class Commander:
         self.landed = LandedState.ON_GROUND
         self._detector = LandDetector(params)
         self._armed_at_us = 0
+        self._left_ground = False
         self._home_from_arming = False  # home is where the vehicle armed (or was set), not provisional
         self._home_set_explicitly = False
         self.failsafe = Failsafe(params.get("COM_FAIL_ACT_T"))
@@ -143,11 +150,12 @@ class Commander:
                 return Outcome(Result.TEMPORARILY_REJECTED, check)
         elif self.terminated:
             return Outcome(Result.TEMPORARILY_REJECTED, "Arming denied: flight terminated, reboot first")
-        refusal = self._listener.arming_refusal() if self._listener is not None else None
+        refusal = self._listener.arming_refusal(now_us) if self._listener is not None else None
         if refusal is not None:
             return refusal
         self.armed = True
         self._armed_at_us = now_us
+        self._left_ground = False  # the land detector has seen this flight in the air
         self.landed = LandedState.ON_GROUND
         if state is not None:
             if not self._home_set_explicitly:
@@ -192,6 +200,10 @@ class Commander:
         """A ground station's HEARTBEAT at ``now_us`` [µs, :attr:`link_clock`'s time when set]."""
         self.gcs_last_us = self.link_clock() if self.link_clock is not None else now_us
 
+    def link_now_us(self, now_us: int) -> int:
+        """The ground link's time [µs] at the period time ``now_us`` (:attr:`link_clock`'s if set)."""
+        return self.link_clock() if self.link_clock is not None else now_us
+
     def gcs_lost(self, now_us: int) -> bool:
         """A ground station was seen and has been silent for ``COM_DL_LOSS_T`` (on the link's clock)."""
         last = self.gcs_last_us
@@ -210,6 +222,7 @@ class Commander:
             landing=self.landed is LandedState.LANDING,
             gcs_lost=self.gcs_lost(now_us),
             offboard_lost=listener is not None and self.armed and listener.offboard_lost(now_us),
+            manual_lost=listener is not None and self.armed and listener.manual_lost(now_us),
             fence_breach=self.fence_breach,
             terminated=self.terminated,
         )
@@ -289,7 +302,17 @@ class Commander:
             self.landed = LandedState.IN_AIR
         if self.landed is LandedState.ON_GROUND and mode in (FlightMode.OFFBOARD, FlightMode.AUTO_MISSION):
             self.landed = LandedState.IN_AIR  # these modes fly from the ground on their own setpoints
-        if self.landed is LandedState.LANDING and landed_now:
+        listener = self._listener
+        manual = mode in MANUAL_MODES and listener is not None
+        if (
+            listener is not None
+            and manual
+            and self.landed is LandedState.ON_GROUND
+            and listener.takeoff_requested(now_us)
+        ):
+            self.landed = LandedState.IN_AIR  # the sticks lift it (PX4's manual takeoff)
+        self._left_ground = self._left_ground or not landed_now
+        if landed_now and (self.landed is LandedState.LANDING or (manual and self._left_ground)):
             self._disarm("Landed")
             return Readiness.DISARMED
         if self.landed is LandedState.ON_GROUND:

@@ -1,7 +1,7 @@
 """The failsafe state machine: which action the vehicle takes when things fail (pure, clock-injected).
 
 This follows PX4's failsafe framework (``src/modules/commander/failsafe/framework.cpp`` and
-``failsafe.cpp``), without its fallbacks to manual modes (there is no manual flight yet):
+``failsafe.cpp``), without its fallbacks to manual modes (a failsafe flies Hold, Return, Land or Descend):
 
 * Each condition the commander watches (:class:`Cause`) comes with an action (:class:`Action`), a
   clear condition (:class:`Clear`) and whether the action may be deferred. The caller reports, every
@@ -55,6 +55,7 @@ class Cause(enum.Enum):
 
     GCS_LINK_LOST = "data link lost"
     OFFBOARD_LOST = "offboard lost"
+    MANUAL_CONTROL_LOST = "manual control lost"
     ESTIMATE_LOST = "position lost"
     BATTERY_LOW = "battery low"
     BATTERY_CRITICAL = "battery critical"

@@ -75,3 +75,15 @@ class Guidance:
             sm.reset(target, _ZERO3, yaw)
         sm.limits = limits
         return sm.update(target, yaw, dt_s, vel_limit_xy_m_s=vel_limit_xy)
+
+    def steer(self, vel_enu_m_s: Vec3, yaw: float, dt_s: float, limits: SmootherLimits) -> TrajectorySetpoint:
+        """One smoother step towards a velocity [m/s, ENU] and ``yaw`` [rad], with the ramp's own
+        position (the stick modes; see :meth:`SetpointSmoother.update_velocity`)."""
+        sm = self.smoother
+        if sm is None:  # (armed, a smoother exists: this is for a navigator driven without arming)
+            sm = self.smoother = SetpointSmoother(limits)
+            sm.reset(self.hold if self.hold is not None else _ZERO3, _ZERO3, yaw)
+        sm.limits = limits
+        return sm.update_velocity(
+            vel_enu_m_s, yaw, dt_s, vel_limit_xy_m_s=limits.vel_xy_m_s, with_position=True
+        )

@@ -7,7 +7,9 @@ period. Whether the vehicle may fly (arming, home, landed state, automatic disar
 :class:`~autopilot.nav.commander.Commander`'s, asked first each period; what each mode flies is in
 :mod:`autopilot.nav.modes`, one module per mode:
 
-* ``POSCTL``, ``AUTO_LOITER`` — :mod:`~autopilot.nav.modes.hold`;
+* ``AUTO_LOITER`` — :mod:`~autopilot.nav.modes.hold`;
+* ``POSCTL``, ``ALTCTL``, ``STABILIZED`` — :mod:`~autopilot.nav.modes.manual` (the sticks, through
+  :class:`~autopilot.nav.pilot.Pilot`: their age, the manual checks, the pilot's takeover);
 * ``AUTO_TAKEOFF`` — :mod:`~autopilot.nav.modes.takeoff`;
 * ``AUTO_LAND`` — :mod:`~autopilot.nav.modes.land`;
 * ``AUTO_RTL`` — :mod:`~autopilot.nav.modes.rtl`;
@@ -32,15 +34,19 @@ from autopilot.messages import TrajectorySetpoint, VehicleState
 from autopilot.nav.commander import Commander, Readiness
 from autopilot.nav.failsafe import Action
 from autopilot.nav.guidance import Guidance
+from autopilot.nav.manual_input import ManualControl, ManualInput
 from autopilot.nav.modes.base import Mode
 from autopilot.nav.modes.hold import HoldMode
 from autopilot.nav.modes.land import LandMode
+from autopilot.nav.modes.manual import AltitudeStickMode, AttitudeStickMode, PositionStickMode
 from autopilot.nav.modes.mission import MissionMode
 from autopilot.nav.modes.offboard import OffboardMode
 from autopilot.nav.modes.rtl import RtlMode
 from autopilot.nav.modes.takeoff import TakeoffMode
+from autopilot.nav.pilot import Pilot
 from autopilot.nav.types import (
     ACCEPTED,
+    MANUAL_MODES,
     Events,
     FlightMode,
     Home,
@@ -67,6 +73,8 @@ class Navigator:
         self.events = Events()  # the commander's and the navigator's, in order
         self.commander = Commander(params, self.events)
         self.commander.bind(self)
+        self.pilot = Pilot(params)
+        self.hover_thrust = 0.5  # collective thrust [fraction of full] that hovers (the core sets it)
         self._start()
 
     def _start(self) -> None:
@@ -80,8 +88,12 @@ class Navigator:
         self.rtl_mode = RtlMode(self)
         self.mission_mode = MissionMode(self)
         self.offboard_mode = OffboardMode(self)
+        self.position_sticks = PositionStickMode(self)
+        self.attitude_sticks = AttitudeStickMode(self)
         self._modes: dict[FlightMode, Mode] = {
-            FlightMode.POSCTL: self.hold_mode,
+            FlightMode.POSCTL: self.position_sticks,
+            FlightMode.ALTCTL: AltitudeStickMode(self),
+            FlightMode.STABILIZED: self.attitude_sticks,
             FlightMode.AUTO_LOITER: self.hold_mode,
             FlightMode.AUTO_TAKEOFF: self.takeoff_mode,
             FlightMode.AUTO_LAND: self.land_mode,
@@ -105,13 +117,32 @@ class Navigator:
 
     # --- what the commander asks (ArmingListener) ------------------------------------------------
 
-    def arming_refusal(self) -> Outcome | None:
-        """Why the current mode cannot be armed in, or None."""
+    def arming_refusal(self, now_us: int) -> Outcome | None:
+        """Why the current mode cannot be armed in at ``now_us`` [µs], or None."""
         if self.mode is FlightMode.OFFBOARD and self.offboard_mode.target is None:
             return Outcome(Result.TEMPORARILY_REJECTED, "Arming denied: offboard mode without setpoints")
         if self.mode is FlightMode.AUTO_MISSION and not self.mission_mode.available():
             return Outcome(Result.TEMPORARILY_REJECTED, "Arming denied: no valid mission")
-        return None
+        return self.pilot.arming_refusal(self.mode, self.commander.link_now_us(now_us))
+
+    def takeoff_requested(self, now_us: int) -> bool:
+        """On the ground in a manual mode, the sticks ask to take off."""
+        return self.pilot.takeoff_requested(self.mode, self.commander.link_now_us(now_us))
+
+    def manual_lost(self, now_us: int) -> bool:
+        """Stick input came once and stopped for ``COM_RC_LOSS_T``."""
+        return self.pilot.lost(self.commander.link_now_us(now_us))
+
+    # --- stick input -----------------------------------------------------------------------------
+
+    @property
+    def manual(self) -> ManualControl:
+        """The latest stick reading and its counters."""
+        return self.pilot.input
+
+    def sticks(self, now_us: int) -> ManualInput | None:
+        """The fresh stick reading at ``now_us`` [µs] (on the ground link's clock), or None."""
+        return self.pilot.sticks(self.commander.link_now_us(now_us))
 
     def on_armed(self, state: VehicleState) -> None:
         """Arming: the trajectory starts at the vehicle, at rest."""
@@ -168,6 +199,9 @@ class Navigator:
             return taken
         if mode is self.mode:
             return ACCEPTED
+        refusal = self.pilot.mode_refusal(mode, self.commander.link_now_us(now_us))
+        if refusal is not None:
+            return refusal
         if mode is FlightMode.OFFBOARD:
             if not self.offboard_mode.fresh(now_us):
                 return Outcome(Result.TEMPORARILY_REJECTED, "Offboard denied: no recent setpoint")
@@ -277,6 +311,16 @@ class Navigator:
         elif action in (Action.LAND, Action.DESCEND) and self.mode is not FlightMode.AUTO_LAND:
             self.land_mode.enter(state)
 
+    def _pilot_takeover(self, now_us: int, state: VehicleState) -> None:
+        """Sticks moved during a failsafe's hold delay: the pilot takes over in POSCTL (PX4)."""
+        link_now_us = self.commander.link_now_us(now_us)
+        if not self.commander.decision.delaying or not self.pilot.takes_over(link_now_us):
+            return
+        if self._take_over() is None:
+            self.guidance.hold_here(state)
+            self.mode = FlightMode.POSCTL
+            self.events.add("Pilot took over: POSCTL")
+
     def _resume_user_mode(self, now_us: int, state: VehicleState) -> None:
         resume, self._resume = self._resume, None
         if resume is None or resume is self.mode:
@@ -290,7 +334,7 @@ class Navigator:
             self.rtl_mode.enter()
         elif resume is FlightMode.AUTO_LAND:
             self.land_mode.enter(state)
-        elif resume is FlightMode.POSCTL:
+        elif resume in MANUAL_MODES:
             self.mode = resume
         else:
             return  # takeoff or loiter: keep holding where the failsafe held
@@ -317,6 +361,7 @@ class Navigator:
         if readiness is Readiness.DISARMED or state is None:
             return self._output(now_us, None, idle=False)
         if readiness is Readiness.FLYING:
+            self._pilot_takeover(now_us, state)
             self._apply_failsafe(now_us, state)
         if readiness is Readiness.IDLE:
             self.guidance.follow(state, (0.0, 0.0, 0.0))
@@ -326,6 +371,9 @@ class Navigator:
             attitude = self.offboard_mode.attitude(now_us, state)
             if attitude is not None:
                 return self._output(now_us, None, idle=False, attitude=attitude)
+        elif self.mode is FlightMode.STABILIZED:
+            attitude = self.attitude_sticks.attitude(now_us, state, dt_s)
+            return self._output(now_us, None, idle=False, attitude=attitude)
         limits = self.guidance.limits()
         sp = self._modes[self.mode].setpoint(now_us, state, dt_s, limits)
         if sp is None:  # the mode ended this period: hold

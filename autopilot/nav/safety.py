@@ -16,7 +16,8 @@ from autopilot.nav.failsafe import Action, Cause, Clear, Trigger
 from autopilot.nav.types import FlightMode
 from autopilot.params import ParamStore
 
-# NAV_DLL_ACT: 0 disabled, 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm (4 unused, Manual in PX4)
+# NAV_DLL_ACT and NAV_RCL_ACT: 0 disabled, 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm
+# (4 unused: Manual in PX4)
 _DLL_ACTIONS = {
     0: Action.NONE,
     1: Action.HOLD,
@@ -75,6 +76,7 @@ class Conditions:
         landing: a landing is under way (no link-loss action then, as PX4).
         gcs_lost: a ground station was seen and its HEARTBEATs stopped for ``COM_DL_LOSS_T``.
         offboard_lost: in OFFBOARD, no setpoint for ``COM_OF_LOSS_T``.
+        manual_lost: stick input came once and stopped for ``COM_RC_LOSS_T``.
         fence_breach: why the position is outside the geofence, or None.
         terminated: flight termination is in force (only a reboot ends it).
     """
@@ -84,6 +86,7 @@ class Conditions:
     landing: bool = False
     gcs_lost: bool = False
     offboard_lost: bool = False
+    manual_lost: bool = False
     fence_breach: str | None = None
     terminated: bool = False
 
@@ -109,6 +112,11 @@ def failsafe_triggers(params: ParamStore, c: Conditions) -> tuple[Trigger, ...]:
         action = _OBL_ACTIONS.get(params.get_int("COM_OBL_RC_ACT"), Action.HOLD)
         # PX4: a mode fallback, not deferred; the user's offboard resumes when setpoints return
         out.append(Trigger(Cause.OFFBOARD_LOST, action, Clear.WHEN_CONDITION_CLEARS, deferrable=False))
+    if c.manual_lost and not c.landing:
+        # PX4: NAV_RCL_ACT through the link-loss mapping, deferred by the hold delay, cleared by a
+        # mode change or disarm once engaged (failsafe.cpp fromNavDllOrRclActParam)
+        action = _DLL_ACTIONS.get(params.get_int("NAV_RCL_ACT"), Action.NONE)
+        out.append(Trigger(Cause.MANUAL_CONTROL_LOST, action))
     out.extend(_battery(params, h.battery_remaining))
     if c.fence_breach is not None:
         action = _GF_ACTIONS.get(params.get_int("GF_ACTION"), Action.HOLD)

@@ -322,6 +322,7 @@ class SetpointSmoother(TrackFrame):
         *,
         vel_limit_xy_m_s: float | None = None,
         timestamp_us: int = 0,
+        with_position: bool = False,
     ) -> TrajectorySetpoint:
         """Advance by ``dt_s`` towards a velocity target: an acceleration- and jerk-limited ramp.
 
@@ -332,7 +333,10 @@ class SetpointSmoother(TrackFrame):
         Returns:
             A velocity-only setpoint (``pos_enu_m`` None, so the position loop tracks velocity) with
             the acceleration feed-forward. The internal position keeps integrating, so call
-            :meth:`reset` from the vehicle's state before switching back to :meth:`update`.
+            :meth:`reset` from the vehicle's state before switching back to :meth:`update`. With
+            ``with_position`` the setpoint carries that integrated position too: the position loop
+            then follows the ramp's own path (POSCTL's sticks: drag cannot leave a speed deficit, and
+            a stop holds where the ramp stopped).
 
         Raises:
             ValueError: as :meth:`update`.
@@ -387,4 +391,19 @@ class SetpointSmoother(TrackFrame):
         p[2] += dz
 
         yaw_rate = self._yaw_step(target_yaw_rad, dt_s)
-        return self._setpoint(timestamp_us, yaw_rate, with_position=False)
+        return self._setpoint(timestamp_us, yaw_rate, with_position=with_position)
+
+    def place_xy(self, pos_xy_m: tuple[float, float], vel_xy_m_s: tuple[float, float]) -> None:
+        """Put the horizontal trajectory on a point moving at a velocity (ENU), zero horizontal
+        acceleration; the vertical axis and yaw keep their state (ALTCTL: the sticks tilt the vehicle
+        and the trajectory follows it, so the next mode starts from where the vehicle is)."""
+        if not (_finite3((*pos_xy_m, 0.0)) and _finite3((*vel_xy_m_s, 0.0))):
+            raise ValueError("SetpointSmoother.place_xy: state must be finite")
+        p, v, a = self._p, self._v, self._a
+        p[0], p[1] = float(pos_xy_m[0]), float(pos_xy_m[1])
+        v[0], v[1] = float(vel_xy_m_s[0]), float(vel_xy_m_s[1])
+        a[0] = a[1] = 0.0
+        speed = math.hypot(v[0], v[1])
+        self._u = (v[0] / speed, v[1] / speed) if speed > 0.0 else self._u
+        self._cross_share = 0.0
+        self._target_xy = (math.nan, math.nan)

@@ -18,12 +18,21 @@ class FlightMode(enum.Enum):
     """Flight modes (PX4 meanings)."""
 
     POSCTL = "POSCTL"
+    ALTCTL = "ALTCTL"
+    STABILIZED = "STABILIZED"
     AUTO_TAKEOFF = "AUTO.TAKEOFF"
     AUTO_LOITER = "AUTO.LOITER"
     AUTO_MISSION = "AUTO.MISSION"
     AUTO_RTL = "AUTO.RTL"
     AUTO_LAND = "AUTO.LAND"
     OFFBOARD = "OFFBOARD"
+
+
+MANUAL_MODES = frozenset({FlightMode.POSCTL, FlightMode.ALTCTL, FlightMode.STABILIZED})
+"""The modes the pilot's sticks fly (PX4's MAV_MODE_FLAG_MANUAL_INPUT_ENABLED modes)."""
+
+CLIMB_RATE_MODES = frozenset({FlightMode.POSCTL, FlightMode.ALTCTL})
+"""The manual modes whose throttle stick asks for a climb rate (centre: hold the altitude)."""
 
 
 class LandedState(enum.IntEnum):

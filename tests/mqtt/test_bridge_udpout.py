@@ -63,8 +63,10 @@ async def test_udpout_to_one_vehicle_at_qos_0(mosquitto: Mosquitto, tmp_path: Pa
             assert [v["sysid"] for v in manifest["vehicles"]] == [sysid]
             ack = await op.command(sysid, "set_mode", mode="AUTO.LOITER")
             assert ack["result"] == "ACCEPTED", ack
-            ack = await op.command(sysid, "set_mode", mode="ALTCTL")
+            ack = await op.command(sysid, "set_mode", mode="ACRO")
             assert ack["result"] in ("DENIED", "UNSUPPORTED"), ack  # a mode this vehicle does not fly
+            ack = await op.command(sysid, "set_mode", mode="ALTCTL")
+            assert ack["result"] == "TEMPORARILY_REJECTED", ack  # flown, but only with stick input
     finally:
         bridge.kill()
         run.signal_group(signal.SIGINT)

@@ -200,15 +200,23 @@ def test_set_mode_with_nan_main_mode_is_denied(sitl: Sitl) -> None:
     sitl.assert_unchanged()
 
 
-@pytest.mark.parametrize(
-    ("main", "name"), [(1, "MANUAL"), (2, "ALTCTL"), (5, "ACRO"), (7, "STABILIZED"), (8, "RATTITUDE")]
-)
+@pytest.mark.parametrize(("main", "name"), [(1, "MANUAL"), (5, "ACRO"), (8, "RATTITUDE")])
 def test_set_mode_to_a_px4_mode_this_vehicle_does_not_fly_is_denied(sitl: Sitl, main: int, name: str) -> None:
     reply = sitl.gcs.set_mode(main)
     assert reply.result == DENIED, reply.describe()
     assert any(name in text for text in reply.warnings), f"no STATUSTEXT naming {name}: {reply.texts}"
     for hb in reply.of_type("HEARTBEAT"):
         assert hb.custom_mode == _AUTO_LOITER
+    sitl.assert_unchanged()
+
+
+@pytest.mark.parametrize(("main", "name"), [(2, "ALTCTL"), (7, "STABILIZED")])
+def test_set_mode_to_a_stick_mode_without_stick_input_is_temporarily_rejected(
+    sitl: Sitl, main: int, name: str
+) -> None:
+    reply = sitl.gcs.set_mode(main)
+    assert reply.result == TEMPORARILY_REJECTED, reply.describe()
+    assert f"{name} denied: no manual control input" in reply.warnings, reply.texts
     sitl.assert_unchanged()
 
 

@@ -16,6 +16,7 @@ Notes on MAVProxy 1.8.75 with a PX4 vehicle (see ../shared/docs/gcs-and-simulato
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 import re
 import sys
@@ -26,6 +27,8 @@ from pathlib import Path
 
 import pytest
 
+from autopilot.messages import GroundTruth
+from autopilot.rotation import quat_yaw
 from sitl.supervisor import Child, ChildError
 from sitl.testing import SitlVehicle
 from tests.sitl.procs import PAIR_CPU
@@ -82,6 +85,7 @@ class Session:
     plant: Child
     autopilot: Child
     mavproxy: MavProxy
+    vehicle: SitlVehicle
 
 
 def start_mavproxy(gcs_port: int, tmp_path: Path) -> MavProxy:
@@ -107,7 +111,7 @@ def _session(
     vehicle = sitl_vehicle(seed=2, cpu=PAIR_CPU, autopilot_args=autopilot_args)
     mavproxy = start_mavproxy(vehicle.gcs_port, tmp_path)
     try:
-        yield Session(vehicle.plant, vehicle.autopilot, mavproxy)
+        yield Session(vehicle.plant, vehicle.autopilot, mavproxy, vehicle)
     finally:
         mavproxy.close()
 
@@ -187,6 +191,42 @@ def test_params_arm_takeoff_modes_land(session: Session) -> None:
     mp.expect(r"^(\S+> )*DISARMED$", since, 30.0)
     (m,) = mp.command("status GLOBAL_POSITION_INT", RELATIVE_ALT.pattern)
     assert abs(int(m.group(1))) < 300
+
+
+def test_rc_overrides_fly_posctl_then_their_loss_returns(session: Session) -> None:
+    """MAVProxy's ``rc CHANNEL PWM`` (RC_CHANNELS_OVERRIDE at 10 Hz; PX4's map: 1 roll, 2 pitch,
+    3 throttle, 4 yaw; 1000-1500-2000 us) flies POSCTL: throttle up climbs, pitch up flies forward
+    along the nose, centred holds; ``rc clear`` releases every channel: the loss failsafe."""
+    mp, v = session.mavproxy, session.vehicle
+    connect(mp)
+    for ch in (1, 2, 3, 4):
+        mp.send(f"rc {ch} 1500")
+    mp.command(POSCTL, r"Got COMMAND_ACK: DO_SET_MODE: ACCEPTED$", r"Mode POSCTL$")
+    mp.command("arm throttle", r"Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED$", r"^(\S+> )*ARMED$")
+
+    def truth() -> GroundTruth:
+        t = v.truth
+        assert t is not None
+        return t
+
+    mp.send("rc 3 1800")  # climb stick: expo_deadzone(0.6) of MPC_Z_VEL_MAX_UP, 0.97 m/s
+    v.wait_until(lambda: truth().pos_enu_m[2] > 4.0, 30.0, what="4 m up")
+    mp.send("rc 3 1500")
+    v.wait_until(lambda: abs(truth().vel_enu_m_s[2]) < 0.05, 20.0, what="the climb to stop")
+    yaw = quat_yaw(truth().q_enu_flu)
+    nose = (math.cos(yaw), math.sin(yaw))
+
+    def forward_m_s() -> float:
+        ve, vn, _ = truth().vel_enu_m_s
+        return ve * nose[0] + vn * nose[1]
+
+    mp.send("rc 2 1800")  # pitch stick 0.6 forward: 0.325 of MPC_VEL_MANUAL, 3.25 m/s along the nose
+    v.wait_until(lambda: forward_m_s() > 3.0, 20.0, what="3 m/s forward")
+    mp.send("rc 2 1500")
+    v.wait_until(lambda: math.hypot(*truth().vel_enu_m_s[:2]) < 0.1, 20.0, what="the stop")
+    since = mp.send("rc clear")
+    mp.expect(r"AP: Failsafe: manual control lost: hold, return in 5 s$", since, 10.0)
+    mp.expect(r"Mode RTL$", since, 30.0)
 
 
 def test_arm_disarm_arm(session: Session) -> None:
