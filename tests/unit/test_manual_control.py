@@ -256,3 +256,28 @@ def test_sticks_back_in_the_hold_delay_resume_and_a_deflection_takes_over() -> N
     fly_with(flight, 0.1, roll=0.5)
     assert nav.mode is FlightMode.POSCTL and not nav.commander.decision.delaying
     assert "Pilot took over: POSCTL" in flight.events
+
+
+@pytest.mark.parametrize("mode", [FlightMode.ALTCTL, FlightMode.POSCTL])
+def test_switching_from_an_auto_mode_with_the_throttle_far_from_centre_does_not_jump(
+    mode: FlightMode,
+) -> None:
+    """PX4 starts ALTCTL/POSCTL from the current state: full (or zero) throttle at the switch ramps the
+    climb rate from the hover's 0 within the smoother's acceleration and jerk limits."""
+    for throttle in (1.0, 0.0):
+        flight = Flight()
+        flight.airborne(10.0)
+        nav = flight.nav
+        sticks(flight, throttle=throttle)
+        start = flight.pos
+        assert nav.set_mode(mode, flight.t_us, flight.state).ok
+        vz = []
+        for _ in range(5):
+            sticks(flight, throttle=throttle)
+            out = flight.step()
+            assert out.setpoint is not None and out.setpoint.vel_enu_m_s is not None
+            vz.append(out.setpoint.vel_enu_m_s[2])
+        # MPC_JERK_AUTO 4 m/s^3: after k periods of 20 ms at most 4 (k dt)^2 / 2 m/s
+        for k, v in enumerate(vz, 1):
+            assert abs(v) <= 0.5 * 4.0 * (k * 0.02) ** 2 + 1e-9, vz
+        assert math.dist(flight.pos, start) < 0.01
