@@ -329,6 +329,11 @@ class FlightController:
             },
             "signing": asdict(self.ground.signing.counters) if self.ground is not None else None,
             "output_faults": self.core.output_faults,
+            # stick messages (MANUAL_CONTROL, RC_CHANNELS_OVERRIDE) taken and refused, all links
+            "manual_control": {
+                "accepted": self.core.navigator.manual.accepted,
+                "rejected": self.core.navigator.manual.rejected,
+            },
             "estimator_origin": self.core.estimator.origin_lla,
             "ground_truth_mode": self.config.ground_truth,
             "nice": os.getpriority(os.PRIO_PROCESS, 0),  # the process's niceness (autopilot --nice)

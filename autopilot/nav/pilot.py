@@ -5,7 +5,8 @@ PX4's rules (``commander/HealthAndArmingChecks/checks/manualControlCheck.cpp``,
 
 * arming in a climb-rate mode (ALTCTL, POSCTL) with the throttle above 0.6 is refused ("throttle
   above center"), in STABILIZED with the throttle at 0.1 or more ("high throttle"), and STABILIZED
-  and ALTCTL need a fresh stick reading to be entered or armed in (POSCTL without one holds);
+  and ALTCTL need a fresh stick reading to be entered or armed in (POSCTL without one holds, but it
+  is not armed in once sticks came and went: "manual control lost");
 * the manual-control loss condition holds once input was received and none came for
   ``COM_RC_LOSS_T`` (never received: no loss, whatever the mode);
 * a stick deflected beyond ``COM_RC_STICK_OV`` during a failsafe's hold delay is the pilot taking
@@ -54,7 +55,11 @@ class Pilot:
     def arming_refusal(self, mode: FlightMode, link_now_us: int) -> Outcome | None:
         """PX4's throttle checks for arming in a manual mode, or None."""
         reading = self.sticks(link_now_us)
-        if mode in (FlightMode.STABILIZED, FlightMode.ALTCTL) and reading is None:
+        # STABILIZED and ALTCTL fly only on sticks; POSCTL holds without, but not once they were lost
+        needs = mode in (FlightMode.STABILIZED, FlightMode.ALTCTL) or (
+            mode is FlightMode.POSCTL and self.input.ever
+        )
+        if needs and reading is None:
             return Outcome(Result.TEMPORARILY_REJECTED, "Arming denied: manual control lost")
         if reading is None:
             return None

@@ -16,6 +16,7 @@ link's clock (wall time), where ``COM_RC_LOSS_T`` counts.
 from __future__ import annotations
 
 import asyncio
+import json
 import math
 import statistics
 import threading
@@ -240,10 +241,12 @@ def test_qgc_manual_control_stream_arming_climb_rc_channels_and_refusals(
     v.wait_armable()
     stick = {"x": 0, "y": 0, "z": 500, "r": 0}
     stop = threading.Event()
+    sent = [0]
 
     def stream() -> None:
         while not stop.wait(0.04):  # QGC's 40 ms joystick period (wall time)
             conn.mav.manual_control_send(1, stick["x"], stick["y"], stick["z"], stick["r"], 0)
+            sent[0] += 1
 
     sender = threading.Thread(target=stream, daemon=True)
     try:
@@ -313,3 +316,7 @@ def test_qgc_manual_control_stream_arming_climb_rc_channels_and_refusals(
         stop.set()
         if sender.is_alive():
             sender.join()
+    v.stop()  # summary.json is written at exit: the refused message was counted, the stream taken
+    counts = json.loads((v.log_dir / "summary.json").read_text(encoding="utf-8"))["manual_control"]
+    # loopback loses nothing; the last datagram may still be on its way at the SIGTERM
+    assert counts["rejected"] == 1 and sent[0] - 1 <= counts["accepted"] <= sent[0], (counts, sent)

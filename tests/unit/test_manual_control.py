@@ -126,6 +126,10 @@ def test_arming_checks_and_mode_refusals() -> None:
     assert nav.commander.arm(flight.t_us, flight.state).reason == "Arming denied: high throttle"
     sticks(flight, throttle=0.0)
     assert nav.commander.arm(flight.t_us, flight.state).ok
+    assert nav.commander.disarm(flight.t_us).ok
+    assert nav.set_mode(FlightMode.POSCTL, flight.t_us, flight.state).ok
+    flight.run(1.0)  # the sticks go stale: POSCTL is not armed in once they were lost
+    assert nav.commander.arm(flight.t_us, flight.state).reason == "Arming denied: manual control lost"
 
 
 def test_posctl_sticks_fly_the_heading_frame_and_hold_where_they_centre() -> None:
@@ -281,3 +285,20 @@ def test_switching_from_an_auto_mode_with_the_throttle_far_from_centre_does_not_
         for k, v in enumerate(vz, 1):
             assert abs(v) <= 0.5 * 4.0 * (k * 0.02) ** 2 + 1e-9, vz
         assert math.dist(flight.pos, start) < 0.01
+
+
+def test_the_newest_reading_wins_whatever_its_source() -> None:
+    flight = Flight()
+    flight.step()
+    p = ParamStore({})
+    mc = from_manual_control(
+        decode(CODEC.mav.manual_control_encode(1, 1000, 0, 500, 0, 0)), 1, p, flight.t_us
+    )
+    rc = OverrideChannels().update(override(1500, 1000, 1500, 1500), 1, p, flight.t_us + 1)
+    assert isinstance(mc, ManualInput) and isinstance(rc, ManualInput)
+    for reading in (mc, rc):
+        flight.nav.manual.on_input(reading)
+    got = flight.nav.sticks(flight.t_us + 1)
+    assert got is rc and got.pitch == -1.0 and got.source == "RC_CHANNELS_OVERRIDE"
+    flight.nav.manual.on_input(mc)
+    assert flight.nav.sticks(flight.t_us + 1) is mc and flight.nav.manual.accepted == 3
