@@ -106,7 +106,7 @@ class FlightCore:
         self.cascade = Cascade(vehicle, params)
         self.navigator = Navigator(params)
         # STABILIZED's mid stick (PX4 reads MPC_THR_HOVER, or its hover-thrust estimate): this airframe's
-        self.navigator.hover_thrust = vehicle.mass_kg * _G / (4.0 * vehicle.thrust_max_per_rotor_n)
+        self.navigator.hover_thrust_norm = vehicle.weight_n / (4.0 * vehicle.thrust_max_per_rotor_n)
         self.mission_store = MissionStore()
         self.executor = MissionExecutor(self.mission_store, params, self.to_local, self.home_amsl)
         self.navigator.attach_mission(self.executor)

@@ -22,8 +22,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from pymavlink.dialects.v20 import common as m2
-
 from autopilot.mavlink.codec import MavlinkCodec, MAVLinkMessage
 from autopilot.nav.manual_input import ManualInput
 from autopilot.param_manual import RC_CALIBRATED_CHANNELS
@@ -143,8 +141,3 @@ def rc_channels(
     count = len(chans)
     chans += [_IGNORE] * (_OVERRIDE_CHANNELS - count)
     return codec.mav.rc_channels_encode(time_boot_ms, count, *chans, 254 if fresh else 0)
-
-
-def is_stick_message(msg: MAVLinkMessage) -> bool:
-    """MANUAL_CONTROL or RC_CHANNELS_OVERRIDE."""
-    return msg.get_msgId() in (m2.MAVLINK_MSG_ID_MANUAL_CONTROL, m2.MAVLINK_MSG_ID_RC_CHANNELS_OVERRIDE)

@@ -303,13 +303,9 @@ class Commander:
         if self.landed is LandedState.ON_GROUND and mode in (FlightMode.OFFBOARD, FlightMode.AUTO_MISSION):
             self.landed = LandedState.IN_AIR  # these modes fly from the ground on their own setpoints
         listener = self._listener
-        manual = mode in MANUAL_MODES and listener is not None
-        if (
-            listener is not None
-            and manual
-            and self.landed is LandedState.ON_GROUND
-            and listener.takeoff_requested(now_us)
-        ):
+        manual = listener is not None and mode in MANUAL_MODES
+        on_ground = self.landed is LandedState.ON_GROUND
+        if manual and on_ground and listener is not None and listener.takeoff_requested(now_us):
             self.landed = LandedState.IN_AIR  # the sticks lift it (PX4's manual takeoff)
         self._left_ground = self._left_ground or not landed_now
         if landed_now and (self.landed is LandedState.LANDING or (manual and self._left_ground)):

@@ -74,7 +74,7 @@ class Navigator:
         self.commander = Commander(params, self.events)
         self.commander.bind(self)
         self.pilot = Pilot(params)
-        self.hover_thrust = 0.5  # collective thrust [fraction of full] that hovers (the core sets it)
+        self.hover_thrust_norm = 0.5  # collective thrust [fraction of full] that hovers (the core sets it)
         self._start()
 
     def _start(self) -> None:

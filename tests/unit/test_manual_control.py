@@ -178,7 +178,7 @@ def test_altctl_tilts_open_loop_and_stabilized_sets_the_attitude() -> None:
     q, thrust = out.attitude
     roll, pitch, _ = quat_to_euler(q)
     assert math.degrees(roll) == pytest.approx(17.5) and pitch == pytest.approx(0.0, abs=1e-12)
-    assert thrust == nav.hover_thrust  # mid stick hovers
+    assert thrust == nav.hover_thrust_norm  # mid stick hovers
     # a diagonal stick tilts no further than a straight one (PX4's tilt vector)
     r, p, _ = quat_to_euler(
         _yaw_then_tilt(0.3, math.radians(35.0) / math.sqrt(2), math.radians(35.0) / math.sqrt(2))

@@ -83,8 +83,9 @@ class _Sticks(Mode):
         )
 
 
-def heading_frame(state: VehicleState, forward: float, right: float) -> tuple[float, float]:
-    """A (forward, right) vector in the vehicle's heading frame as (east, north)."""
+def heading_to_enu(state: VehicleState, forward: float, right: float) -> tuple[float, float]:
+    """A horizontal vector given (forward, right) in the vehicle's heading frame, as its (east, north)
+    components in ENU (same unit)."""
     psi = yaw_of(state)
     c, s = math.cos(psi), math.sin(psi)
     return forward * c + right * s, forward * s - right * c
@@ -110,7 +111,7 @@ class PositionStickMode(_Sticks):
         p = nav.params
         e, dz, v_max = p.get("MPC_XY_MAN_EXPO"), p.get("MPC_HOLD_DZ"), p.get("MPC_VEL_MANUAL")
         fwd, right = _unit_disc(expo_deadzone(pitch, e, dz), expo_deadzone(roll, e, dz))
-        ve, vn = heading_frame(state, fwd * v_max, right * v_max)
+        ve, vn = heading_to_enu(state, fwd * v_max, right * v_max)
         self.steer_yaw(yaw, dt_s)
         g = nav.guidance
         sp = g.steer((ve, vn, self.climb_rate(throttle)), g.hold_yaw, dt_s, self.limits(limits))
@@ -131,7 +132,7 @@ class AltitudeStickMode(_Sticks):
         tilt_max = math.radians(p.get("MPC_MAN_TILT_MAX"))
         ratio = horizontal_limit_ratio(tilt_max, geometric=p.get_int("ATT_LAW") == 1)
         fwd, right = _unit_disc(pitch, roll)
-        ae, an = heading_frame(state, fwd * ratio * _G, right * ratio * _G)
+        ae, an = heading_to_enu(state, fwd * ratio * _G, right * ratio * _G)
         self.steer_yaw(yaw, dt_s)
         g = nav.guidance
         (x, y, _), (vx, vy, _) = state.pos_enu_m, state.vel_enu_m_s
@@ -179,7 +180,7 @@ class AttitudeStickMode(_Sticks):
         """Collective thrust [fraction of full] of the throttle stick: piecewise linear through
         ``MPC_MANTHR_MIN`` (0), hover (0.5) and full (1)."""
         t = min(1.0, max(0.0, throttle))
-        low, hover = self.nav.params.get("MPC_MANTHR_MIN"), self.nav.hover_thrust
+        low, hover = self.nav.params.get("MPC_MANTHR_MIN"), self.nav.hover_thrust_norm
         if t <= 0.5:
             return low + (hover - low) * (t / 0.5)
         return hover + (1.0 - hover) * ((t - 0.5) / 0.5)
